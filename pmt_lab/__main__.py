@@ -1,0 +1,5 @@
+"""Allow ``python -m pmt_lab``."""
+
+from pmt_lab.cli import main
+
+raise SystemExit(main())

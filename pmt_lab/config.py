@@ -1,0 +1,409 @@
+"""Station config: a pydantic-settings tree read from a TOML file and the environment.
+
+Where values come from, lowest priority first:
+
+1. the defaults below;
+2. the TOML file: ``--config FILE``, else ``$PMT_LAB_CONFIG``, else
+   ``<user config dir>/pmt-lab/config.toml`` (platformdirs; ``~/.config/pmt-lab`` on Linux);
+3. environment variables for single fields, ``PMT_LAB_<SECTION>__<FIELD>``
+   (e.g. ``PMT_LAB_STATION__OPERATOR=ada``);
+4. command-line overrides such as ``--db URL``.
+
+Nothing here builds a device, an engine or a connection, and nothing is read at import
+time: :func:`load_settings` does the reading when a command asks for it. Database
+passwords never sit in the TOML file (loading one is an error) and never appear in
+``config show`` or a log line: they come from ``PMT_LAB_DATABASE__PASSWORD``, ``PGPASSWORD``
+or the standard PostgreSQL password file.
+"""
+
+from __future__ import annotations
+
+import getpass
+import os
+import socket
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Literal
+
+import platformdirs
+from pydantic import BaseModel, ConfigDict, Field, SecretStr, ValidationError, field_validator
+from pydantic_settings import BaseSettings, EnvSettingsSource, SettingsConfigDict
+from sqlalchemy.engine import URL, make_url
+from sqlalchemy.exc import ArgumentError
+
+from pmt_lab.errors import BadInputError
+
+APP_NAME = "pmt-lab"
+ENV_PREFIX = "PMT_LAB_"
+CONFIG_ENV_VAR = "PMT_LAB_CONFIG"
+
+
+def default_config_path() -> Path:
+    """Return the platform's conventional location of the station config file."""
+    return Path(platformdirs.user_config_dir(APP_NAME)) / "config.toml"
+
+
+def default_data_dir() -> Path:
+    """Return the platform's conventional folder for the database and the file store."""
+    return Path(platformdirs.user_data_dir(APP_NAME))
+
+
+def _default_operator() -> str:
+    try:
+        return getpass.getuser()
+    except (KeyError, OSError):  # no passwd entry, e.g. in a bare container
+        return "operator"
+
+
+class _Section(BaseModel):
+    model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True)
+
+
+class StationSection(_Section):
+    """Who and where: written into every event and measurement."""
+
+    name: str = Field(default_factory=socket.gethostname, min_length=1, max_length=64)
+    """Station name recorded with every event and measurement (default: the host name)."""
+
+    operator: str = Field(default_factory=_default_operator, min_length=1, max_length=64)
+    """Operator recorded when a command does not name one (default: the login name)."""
+
+
+class DatabaseSection(_Section):
+    """The sample database and the file store beside it."""
+
+    url: str | None = None
+    """SQLAlchemy URL, e.g. ``postgresql+psycopg://pmt@db.lab/pmt``; empty means the SQLite
+    file ``pmt-lab.sqlite`` in ``data_dir``. Never put a password here."""
+
+    password: SecretStr | None = None
+    """Database password; only from the environment (``PMT_LAB_DATABASE__PASSWORD``).
+    ``PGPASSWORD`` and ``~/.pgpass`` also work, read by the PostgreSQL client library."""
+
+    data_dir: Path = Field(default_factory=default_data_dir)
+    """Folder of the default SQLite file, its backups and the content-addressed file store."""
+
+    backup_keep: int = Field(default=10, ge=1, le=1000)
+    """How many SQLite backups (taken before each migration) to keep, 1–1000."""
+
+    @field_validator("url")
+    @classmethod
+    def _url_parses(cls, value: str | None) -> str | None:
+        if value in (None, ""):
+            return None
+        assert value is not None
+        try:
+            make_url(value)
+        except ArgumentError as exc:
+            raise ValueError(f"not an SQLAlchemy URL ({exc})") from None
+        return value
+
+
+class DeviceSection(_Section):
+    """One instrument: where to reach it, or ``sim`` for the built-in simulator."""
+
+    url: str = "sim"
+    """``sim`` (simulated), a serial port (``/dev/ttyUSB0``), ``socket://HOST:PORT``, or a
+    VISA resource (``USB0::0x1313::0x80C8::SERIAL::INSTR``)."""
+
+    timeout: float = Field(default=2.0, gt=0.0, le=60.0)
+    """Read timeout in s, above 0 and at most 60."""
+
+
+class CaliperSection(DeviceSection):
+    """Caliper readout (Mitutoyo USB-ITN style); manual entry always remains possible."""
+
+    url: str = "manual"
+    """``manual`` (typed entry only), ``sim``, or the readout's serial port."""
+
+
+class PrinterSection(_Section):
+    """The resin printer whose LCD exposes the bitmap."""
+
+    profile: str = "photon-mono-2"
+    """Printer profile name: its resolution, pixel pitch, mirroring and file format."""
+
+    usb_folder: Path | None = None
+    """Mounted USB stick (or USB-gadget folder) the job is written to; empty: ask."""
+
+
+class LampSection(DeviceSection):
+    """The 405 nm post-cure flood lamp (Thorlabs DC2200 or simulator)."""
+
+    irradiance: float = Field(default=20.0, gt=0.0, le=200.0)
+    """Target irradiance at the film in mW/cm², above 0 and at most 200."""
+
+
+class Settings(BaseSettings):
+    """The whole station config. Every field has a default, so an empty file is valid."""
+
+    model_config = SettingsConfigDict(
+        env_prefix=ENV_PREFIX,
+        env_nested_delimiter="__",
+        extra="forbid",
+        use_attribute_docstrings=True,
+    )
+
+    station: StationSection = Field(default_factory=StationSection)
+    """Station identity."""
+
+    database: DatabaseSection = Field(default_factory=DatabaseSection)
+    """Sample database."""
+
+    balance: DeviceSection = Field(default_factory=DeviceSection)
+    """Analytical balance (Mettler Toledo MT-SICS)."""
+
+    lamp: LampSection = Field(default_factory=LampSection)
+    """Post-cure lamp (Thorlabs DC2200)."""
+
+    radiometer: DeviceSection = Field(default_factory=DeviceSection)
+    """Power meter for the lamp's irradiance (Thorlabs PM100 family)."""
+
+    printer: PrinterSection = Field(default_factory=PrinterSection)
+    """LCD resin printer."""
+
+    caliper: CaliperSection = Field(default_factory=CaliperSection)
+    """Caliper readout."""
+
+    @classmethod
+    def settings_customise_sources(cls, settings_cls, init_settings, *args, **kwargs):  # type: ignore[no-untyped-def]
+        # Only explicit init values: load_settings merges file, env and CLI itself so it
+        # can say where each value came from.
+        return (init_settings,)
+
+    def database_url(self) -> URL:
+        """Return the effective database URL, with the password from the environment."""
+        if self.database.url is None:
+            path = self.database.data_dir / "pmt-lab.sqlite"
+            return URL.create("sqlite", database=str(path))
+        url = make_url(self.database.url)
+        if self.database.password is not None:
+            url = url.set(password=self.database.password.get_secret_value())
+        return url
+
+
+Source = Literal["default", "file", "env", "cli"]
+
+
+@dataclass(frozen=True)
+class LoadedSettings:
+    """Settings plus where each leaf value came from."""
+
+    settings: Settings
+    file: Path
+    file_exists: bool
+    origins: Mapping[str, str]
+    """Dotted field name → ``default``, ``file <path>``, ``env <VAR>`` or ``cli <option>``."""
+
+
+def _flatten(data: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for key, value in data.items():
+        name = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            out.update(_flatten(value, f"{name}."))
+        else:
+            out[name] = value
+    return out
+
+
+def _deep_merge(base: dict[str, Any], extra: Mapping[str, Any]) -> dict[str, Any]:
+    merged = dict(base)
+    for key, value in extra.items():
+        if isinstance(value, Mapping) and isinstance(merged.get(key), dict):
+            merged[key] = _deep_merge(merged[key], value)
+        else:
+            merged[key] = value
+    return merged
+
+
+def _read_toml(path: Path) -> dict[str, Any]:
+    try:
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise BadInputError(f"cannot read config file {path}: {exc.strerror}") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise BadInputError(f"config file {path} is not valid TOML: {exc}") from None
+
+
+def _nested(dotted: Mapping[str, Any]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for name, value in dotted.items():
+        node = out
+        *parents, leaf = name.split(".")
+        for part in parents:
+            node = node.setdefault(part, {})
+        node[leaf] = value
+    return out
+
+
+def _field_constraints(loc: tuple[str | int, ...]) -> str:
+    """Describe the allowed range of a field from its pydantic metadata, if any."""
+    model: type[BaseModel] = Settings
+    info = None
+    for part in loc:
+        fields = model.model_fields
+        if not isinstance(part, str) or part not in fields:
+            return ""
+        info = fields[part]
+        annotation = info.annotation
+        if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+            model = annotation
+    if info is None:
+        return ""
+    bounds = []
+    for item in info.metadata:
+        for attr, word in (("gt", ">"), ("ge", ">="), ("lt", "<"), ("le", "<=")):
+            limit = getattr(item, attr, None)
+            if limit is not None:
+                bounds.append(f"{word} {limit}")
+    return f"; allowed: {' and '.join(bounds)}" if bounds else ""
+
+
+def _describe_error(
+    exc: ValidationError, origins: Mapping[str, str], raw: Mapping[str, Any]
+) -> str:
+    lines = []
+    for error in exc.errors():
+        loc = tuple(error["loc"])
+        name = ".".join(str(p) for p in loc)
+        origin = origins.get(name) or next(
+            (o for key, o in origins.items() if key.startswith(f"{name}.")), "default"
+        )
+        value = raw.get(name, error.get("input"))
+        if error["type"] == "extra_forbidden":
+            lines.append(f"{origin}: unknown field {name!r}")
+            continue
+        shown = "<redacted>" if name.endswith("password") else repr(value)
+        lines.append(f"{origin}: field {name} = {shown}: {error['msg']}{_field_constraints(loc)}")
+    return "invalid config:\n  " + "\n  ".join(lines)
+
+
+def _env_values() -> dict[str, Any]:
+    class _Probe(Settings):
+        pass
+
+    source = EnvSettingsSource(_Probe, env_prefix=ENV_PREFIX, env_nested_delimiter="__")
+    values = source()
+    return {k: v for k, v in values.items() if k in Settings.model_fields}
+
+
+def _env_var_name(dotted: str) -> str:
+    return ENV_PREFIX + dotted.upper().replace(".", "__")
+
+
+def load_settings(
+    config_file: str | os.PathLike[str] | None = None,
+    overrides: Mapping[str, Any] | None = None,
+) -> LoadedSettings:
+    """Read the station config from its file, the environment and overrides.
+
+    Parameters
+    ----------
+    config_file
+        Explicit config file (``--config``); must exist. ``None`` uses ``$PMT_LAB_CONFIG``
+        or the default location, which may be absent (then defaults apply).
+    overrides
+        Dotted field name → value from the command line, e.g. ``{"database.url": URL}``;
+        ``None`` values are ignored.
+
+    Raises
+    ------
+    BadInputError
+        The file is unreadable or not TOML, holds a password, or a value is out of range;
+        the message names the file or variable, the field, the value and the allowed range.
+    """
+    explicit = config_file if config_file is not None else os.environ.get(CONFIG_ENV_VAR)
+    path = Path(explicit).expanduser() if explicit else default_config_path()
+    if explicit and not path.is_file():
+        source = "--config" if config_file is not None else CONFIG_ENV_VAR
+        raise BadInputError(f"config file {path} (from {source}) does not exist")
+    file_values = _read_toml(path) if path.is_file() else {}
+    file_flat = _flatten(file_values)
+    if "database.password" in file_flat or _url_has_password(file_flat.get("database.url")):
+        raise BadInputError(
+            f"config file {path}: database passwords must not be stored in the file; set "
+            "PMT_LAB_DATABASE__PASSWORD or PGPASSWORD, or use ~/.pgpass"
+        )
+    env_flat = _flatten(_env_values())
+    cli_flat = {k: v for k, v in (overrides or {}).items() if v is not None}
+
+    origins: dict[str, str] = {}
+    raw: dict[str, Any] = {}
+    for name, value in file_flat.items():
+        origins[name], raw[name] = f"file {path}", value
+    for name, value in env_flat.items():
+        origins[name], raw[name] = f"env {_env_var_name(name)}", value
+    for name, value in cli_flat.items():
+        origins[name], raw[name] = f"cli {name}", value
+    merged = _deep_merge(_deep_merge(file_values, _nested(env_flat)), _nested(cli_flat))
+    try:
+        settings = Settings(**merged)
+    except ValidationError as exc:
+        raise BadInputError(_describe_error(exc, origins, raw)) from None
+    return LoadedSettings(settings, path, path.is_file(), origins)
+
+
+def _url_has_password(url: object) -> bool:
+    if not isinstance(url, str) or not url:
+        return False
+    try:
+        return make_url(url).password is not None
+    except ArgumentError:
+        return False
+
+
+def effective_values(loaded: LoadedSettings) -> list[tuple[str, str, str]]:
+    """Return ``(dotted name, shown value, origin)`` for every leaf, passwords redacted."""
+    settings = loaded.settings
+    dumped = _flatten(settings.model_dump(mode="json"))
+    rows = []
+    for name, value in dumped.items():
+        if name == "database.password":
+            shown = "<set>" if value is not None else "<not set>"
+        elif name == "database.url":
+            shown = settings.database_url().render_as_string(hide_password=True)
+        else:
+            shown = "" if value is None else str(value)
+        rows.append((name, shown, loaded.origins.get(name, "default")))
+    return rows
+
+
+def default_config_text() -> str:
+    """Return a commented TOML file listing every field with its default and meaning."""
+    lines = [
+        "# pmt-lab station config.",
+        "# Every field is optional: a commented line shows the default.",
+        f"# Environment variables override single fields: {ENV_PREFIX}<SECTION>__<FIELD>.",
+        "# Never store a database password here; use PMT_LAB_DATABASE__PASSWORD or ~/.pgpass.",
+        "",
+    ]
+    for section_name, section_field in Settings.model_fields.items():
+        annotation = section_field.annotation
+        assert isinstance(annotation, type) and issubclass(annotation, BaseModel)
+        lines.append(f"# {section_field.description or ''}".rstrip())
+        lines.append(f"[{section_name}]")
+        instance = Settings().model_dump(mode="json")[section_name]
+        for name, info in annotation.model_fields.items():
+            if name == "password":
+                continue
+            for doc_line in (info.description or "").splitlines():
+                lines.append(f"# {doc_line.strip()}")
+            lines.append(f"# {name} = {_toml_value(instance[name])}")
+        lines.append("")
+    return "\n".join(lines)
+
+
+def _toml_value(value: object) -> str:
+    if value is None:
+        return '""'
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int | float):
+        return repr(value)
+    escaped = str(value).replace("\\", "\\\\").replace('"', '\\"')
+    return f'"{escaped}"'
