@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 
 from pmt_lab.config import LoadedSettings, load_settings
+from pmt_lab.db import Database, open_database
+from pmt_lab.db.repository import Actor
 
 
 def add_db_option(parser: argparse.ArgumentParser) -> None:
@@ -21,3 +23,16 @@ def load_from_args(args: argparse.Namespace) -> LoadedSettings:
     """Load the station config honouring ``--config`` and ``--db``."""
     overrides = {"database.url": getattr(args, "db", None)}
     return load_settings(args.config, overrides)
+
+
+def add_operator_option(parser: argparse.ArgumentParser) -> None:
+    """Add ``--operator NAME`` (overrides ``station.operator``)."""
+    parser.add_argument("--operator", help="operator recorded with what this writes")
+
+
+def open_db_from_args(args: argparse.Namespace) -> tuple[Database, Actor]:
+    """Open (and migrate) the configured database; return it and who is acting."""
+    settings = load_from_args(args).settings
+    db = open_database(settings)
+    operator = getattr(args, "operator", None) or settings.station.operator
+    return db, Actor(operator=operator, station=settings.station.name)

@@ -1,0 +1,1 @@
+"""Alembic migrations of the sample database; run through :mod:`pmt_lab.db.migrate`."""
