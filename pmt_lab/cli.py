@@ -69,13 +69,14 @@ def main(argv: Sequence[str] | None = None) -> int:
     argv
         Arguments without the program name; ``None`` reads ``sys.argv``.
     """
+    arguments = list(sys.argv[1:] if argv is None else argv)
     parser = build_parser()
-    args = parser.parse_args(argv)
+    args = parser.parse_args(arguments)
     _configure_logging(args.verbose)
     handler: Handler | None = getattr(args, "handler", None)
     if handler is None:
         # No sub-command: the station's status until the TUI lands.
-        args = parser.parse_args([*(argv or sys.argv[1:]), "status"])
+        args = parser.parse_args([*arguments, "status"])
         handler = args.handler
     try:
         return handler(args)

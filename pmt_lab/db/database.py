@@ -99,11 +99,15 @@ class Database:
 
     @contextmanager
     def read(self) -> Iterator[Session]:
-        """A read-only session; anything it flushed is rolled back."""
+        """A read-only session; anything it flushed is rolled back.
+
+        Objects read stay usable afterwards (detached, attributes as loaded).
+        """
         with self._read_sessions() as session:
             try:
                 yield session
             finally:
+                session.expunge_all()
                 session.rollback()
 
     def dispose(self) -> None:
