@@ -6,7 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from pmt_lab.commands.common import add_json_option, load_from_args
+from pmt_lab.commands.common import add_db_option, add_json_option, load_from_args
 from pmt_lab.config import (
     CONFIG_ENV_VAR,
     default_config_path,
@@ -21,6 +21,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser = subparsers.add_parser("config", help="show or create the station config")
     sub = parser.add_subparsers(dest="config_command", metavar="ACTION", required=True)
     show = sub.add_parser("show", help="print the effective config and where each value came from")
+    add_db_option(show)
     add_json_option(show)
     show.set_defaults(handler=run_show)
     init = sub.add_parser("init", help="write a commented default config file")

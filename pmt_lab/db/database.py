@@ -19,7 +19,6 @@ from typing import Any
 from sqlalchemy import Engine, create_engine, event
 from sqlalchemy.engine import URL, make_url
 from sqlalchemy.orm import Session, sessionmaker
-from sqlalchemy.pool import NullPool
 
 from pmt_lab.db.store import FileStore
 
@@ -64,7 +63,7 @@ def create_db_engine(url: URL | str) -> Engine:
     if url.get_backend_name() == "sqlite":
         if url.database and url.database != ":memory:":
             Path(url.database).expanduser().parent.mkdir(parents=True, exist_ok=True)
-        engine = create_engine(url, poolclass=NullPool)
+        engine = create_engine(url)
         _install_sqlite_hooks(engine)
         return engine
     return create_engine(url, pool_pre_ping=True)

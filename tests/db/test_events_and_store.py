@@ -117,3 +117,34 @@ def test_store_detects_corruption_and_missing_files(tmp_path: Path) -> None:
         store.read_bytes("0" * 64)
     with pytest.raises(ValueError, match="not a sha256"):
         store.path("../../etc/passwd")
+
+
+def test_database_password_never_reaches_output_or_logs(
+    db_url: str, capsys: pytest.CaptureFixture[str], caplog: pytest.LogCaptureFixture
+) -> None:
+    import logging
+    import os
+
+    from pmt_lab.cli import main
+
+    password = os.environ.get("PMT_LAB_DATABASE__PASSWORD")
+    with caplog.at_level(logging.DEBUG):
+        for argv in (
+            ["batches", "create", "B"],
+            ["batches", "list"],
+            ["db", "status"],
+            ["db", "upgrade"],
+            ["status"],
+            ["config", "show"],
+        ):
+            assert main(["-vv", *argv, "--db", db_url]) == 0
+        # A failing connection's message must not carry it either.
+        bad = db_url.replace("/t_", "/missing_") if "postgresql" in db_url else db_url
+        main(["-vv", "batches", "list", "--db", bad])
+    out = capsys.readouterr()
+    if password is None:
+        assert "sqlite" in db_url
+        return
+    everything = out.out + out.err + caplog.text
+    assert "registered batch B" in out.out
+    assert password not in everything
