@@ -1,0 +1,88 @@
+"""The virtual clock: instant long waits, bench order of events, busy tasks hold time."""
+
+from __future__ import annotations
+
+import asyncio
+
+import pytest
+
+from pmt_lab.protocols.clock import RealClock, VirtualClock
+
+
+async def test_twelve_hours_pass_at_once() -> None:
+    clock = VirtualClock()
+    await clock.sleep(12 * 3600)
+    assert clock.now() == 12 * 3600
+    assert clock.wall().isoformat() == "2026-01-01T12:00:00+00:00"
+
+
+async def test_concurrent_sleepers_wake_in_deadline_order() -> None:
+    clock = VirtualClock()
+    log: list[tuple[float, str]] = []
+
+    async def ticker() -> None:
+        for _ in range(5):
+            await clock.sleep(1.0)
+            log.append((clock.now(), "tick"))
+
+    async def exposure() -> None:
+        await clock.sleep(2.5)
+        log.append((clock.now(), "end"))
+
+    await asyncio.gather(ticker(), exposure())
+    assert log == [
+        (1.0, "tick"),
+        (2.0, "tick"),
+        (2.5, "end"),
+        (3.0, "tick"),
+        (4.0, "tick"),
+        (5.0, "tick"),
+    ]
+
+
+async def test_a_task_busy_with_io_holds_time_back() -> None:
+    clock = VirtualClock()
+    reply = asyncio.Event()
+    seen: list[float] = []
+
+    async def device() -> None:  # not a clock user: answers after a few loop turns
+        for _ in range(20):
+            await asyncio.sleep(0)
+        reply.set()
+
+    async def step() -> None:
+        clock.register()
+        await reply.wait()  # awaiting the device, not the clock
+        seen.append(clock.now())
+
+    async def countdown() -> None:
+        await clock.sleep(90)
+        seen.append(clock.now())
+
+    await asyncio.gather(device(), step(), countdown())
+    assert seen == [0.0, 90.0]
+
+
+async def test_cancelled_sleep_releases_its_deadline() -> None:
+    clock = VirtualClock()
+    long = asyncio.create_task(clock.sleep(1e6))
+    await asyncio.sleep(0)
+    long.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await long
+    await clock.sleep(5)
+    assert clock.now() == 5
+
+
+async def test_resumed_clock_continues_its_time() -> None:
+    clock = VirtualClock(start=100.0)
+    await clock.sleep(1)
+    assert clock.now() == 101.0
+    assert clock.wall().isoformat() == "2026-01-01T00:00:01+00:00"
+
+
+async def test_real_clock_has_the_same_api() -> None:
+    clock = RealClock()
+    before = clock.now()
+    await clock.sleep(0)
+    assert clock.now() >= before and clock.wall().tzinfo is not None
