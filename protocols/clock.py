@@ -42,11 +42,22 @@ class Clock(Protocol):
 
 
 class RealClock:
-    """The bench clock: monotonic time for timing, the system clock for records."""
+    """The bench clock: monotonic time for timing, the system clock for records.
+
+    Parameters
+    ----------
+    start
+        Protocol time (s) at construction. A run resumed after its process died
+        continues from its last checkpoint plus the wall time that passed since.
+    """
+
+    def __init__(self, start: float = 0.0) -> None:
+        self._start = float(start)
+        self._origin = time.monotonic()
 
     def now(self) -> float:
-        """Return :func:`time.monotonic`."""
-        return time.monotonic()
+        """Return protocol time: ``start`` plus monotonic time since construction."""
+        return self._start + time.monotonic() - self._origin
 
     def wall(self) -> dt.datetime:
         """Return the current UTC time."""

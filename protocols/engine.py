@@ -1,0 +1,677 @@
+"""The protocol engine: runs a protocol's steps, persists every checkpoint, survives anything.
+
+A :class:`ProtocolDefinition` is a named, versioned list of :class:`Step` objects with a
+pydantic parameter model. :class:`ProtocolRun` executes it against an injected clock,
+the station's devices, an operator and a :class:`~pmt_lab.protocols.recorder.Recorder`.
+
+Rules the engine enforces:
+
+- start-up, abort, and any exception put every device in its safe state first;
+- every reading is stored (with the checkpoint that accounts for it) before it is used;
+- a run resumes where it stopped; a step whose effect cannot be repeated silently (an
+  exposure, a post-cure) found half-done on resume is recorded as *interrupted* and the
+  operator decides: repeat it (with a reason) or scrap the sample;
+- pause, resume and abort are engine operations; suspenders pause a timed wait while a
+  condition holds (balance unstable, irradiance out of tolerance, device lost).
+
+This module never imports a user interface: faces observe a run through listeners.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+from collections.abc import AsyncIterator, Awaitable, Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar, Protocol, TypeVar
+
+from pydantic import BaseModel
+
+from pmt_lab.db import Database
+from pmt_lab.db.models import Run
+from pmt_lab.db.repository import Actor
+from pmt_lab.protocols.clock import Clock, RealClock, VirtualClock
+from pmt_lab.protocols.operator import (
+    Choice,
+    Confirmation,
+    MeasurementRequest,
+    Operator,
+    OperatorDeclined,
+    TextRequest,
+)
+from pmt_lab.protocols.recorder import (
+    FINISHED,
+    EventRecord,
+    MeasurementRecord,
+    Recorder,
+    RunState,
+    RunStatus,
+    StepState,
+)
+
+logger = logging.getLogger(__name__)
+
+T = TypeVar("T")
+
+#: Step-data key set once a non-repeatable step's physical effect has begun.
+IRREVERSIBLE = "irreversible_started"
+
+
+class Devices(Protocol):
+    """What the engine itself needs of the station's devices."""
+
+    async def safe_state(self) -> None:
+        """Put every device in its safe state (lamp off, verified)."""
+
+
+class RunAborted(Exception):
+    """The run was aborted by the operator or the engine."""
+
+
+class RunScrapped(Exception):
+    """The operator scrapped the sample; the run ends."""
+
+
+class Suspender(Protocol):
+    """A condition under which a timed wait must not go on."""
+
+    name: str
+
+    async def check(self) -> str | None:
+        """Return why the wait must be suspended, or ``None`` when all is well."""
+
+
+@dataclass(frozen=True)
+class EngineEvent:
+    """What listeners (TUI, CLI progress) hear; not all of it is stored."""
+
+    kind: str
+    step: str | None = None
+    payload: dict[str, Any] = field(default_factory=dict)
+
+
+Listener = Callable[[EngineEvent], None]
+
+
+class Step:
+    """One step of a protocol. Subclasses implement :meth:`run`.
+
+    ``run`` must be restartable from ``ctx.data``: whatever it recorded before a crash
+    is in the data it checkpointed with the reading, and it must not record it again.
+    """
+
+    name: ClassVar[str] = ""
+    title: ClassVar[str] = ""
+    repeatable: ClassVar[bool] = True
+    """False for steps whose physical effect cannot be repeated unnoticed (exposure,
+    post-cure): found interrupted after :meth:`StepContext.mark_irreversible`, the
+    operator must decide whether to repeat it or scrap the sample."""
+    hazard: ClassVar[str | None] = None
+    """What is dangerous while the step runs (e.g. ``"UV"``), for banners."""
+
+    async def run(self, ctx: StepContext) -> None:
+        """Carry the step out."""
+        raise NotImplementedError
+
+
+@dataclass(frozen=True)
+class ProtocolDefinition:
+    """A named, versioned protocol: its parameter model and its steps."""
+
+    name: str
+    version: str
+    parameters: type[BaseModel]
+    build_steps: Callable[[BaseModel], Sequence[Step]]
+
+    def steps(self, params: BaseModel) -> list[Step]:
+        """Return the steps for these parameters; names must be unique."""
+        steps = list(self.build_steps(params))
+        names = [s.name for s in steps]
+        if len(set(names)) != len(names):
+            raise ValueError(f"protocol {self.name}: step names repeat: {names}")
+        return steps
+
+
+class StepContext:
+    """Everything a step may use: clock, devices, operator, parameters, its own data."""
+
+    def __init__(self, run: ProtocolRun, step: Step, state: StepState) -> None:
+        self._run = run
+        self.step = step
+        self.state = state
+        self.clock = run.clock
+        self.devices = run.devices
+        self.operator = run.operator
+        self.params = run.params
+
+    @property
+    def data(self) -> dict[str, Any]:
+        """The step's checkpointed data (restored on resume)."""
+        return self.state.data
+
+    async def checkpoint(self, **updates: Any) -> None:
+        """Update the step's data and persist it."""
+        self.state.data.update(updates)
+        await self._run.commit()
+
+    async def event(self, kind: str, **payload: Any) -> None:
+        """Record an event of this step."""
+        await self._run.commit(events=[EventRecord(kind, payload, self.step.name)])
+
+    async def record(
+        self, measurement: MeasurementRecord, kind: str = "reading", **updates: Any
+    ) -> int:
+        """Store one reading, its event and the data update in one transaction.
+
+        Returns the measurement's id.
+        """
+        self.state.data.update(updates)
+        measurement.time = measurement.time or self.clock.wall()
+        payload = {
+            "quantity": measurement.quantity,
+            "value": measurement.value,
+            "unit": measurement.unit,
+            "region": measurement.region,
+            "instrument": measurement.instrument,
+        }
+        ids = await self._run.commit(
+            events=[EventRecord(kind, payload, self.step.name)], measurements=[measurement]
+        )
+        return ids[0]
+
+    async def measure(
+        self,
+        request: MeasurementRequest,
+        table1_step: int,
+        instrument: str = "manual",
+        **updates: Any,
+    ) -> float:
+        """Ask the operator for a reading and record it (with ``updates``) at once."""
+        value = await self.ask(self.operator.measure(request))
+        await self.record(
+            MeasurementRecord(
+                table1_step, request.quantity, value, request.unit, request.region, instrument
+            ),
+            kind="measurement",
+            **updates,
+        )
+        return value
+
+    async def confirm(self, key: str, text: str) -> None:
+        """Ask the operator to confirm, and record that they did."""
+        await self.ask(self.operator.confirm(Confirmation(key, text)))
+        await self.event("operator.confirmed", key=key)
+
+    async def choose(self, key: str, text: str, options: Sequence[str]) -> str:
+        """Ask the operator to choose, and record the choice."""
+        answer = await self.ask(self.operator.choose(Choice(key, text, tuple(options))))
+        await self.event("operator.chose", key=key, choice=answer)
+        return answer
+
+    async def enter_text(self, key: str, text: str) -> str:
+        """Ask for a short text (a reason), and record it."""
+        answer = await self.ask(self.operator.enter_text(TextRequest(key, text)))
+        await self.event("operator.entered", key=key, text=answer)
+        return answer
+
+    async def ask(self, request: Awaitable[T]) -> T:
+        """Await an operator answer; honours pause before and after."""
+        await self._run.pause_point()
+        self._run.emit("prompt", self.step.name)
+        answer = await request
+        await self._run.pause_point()
+        return answer
+
+    async def mark_irreversible(self, what: str) -> None:
+        """Record that the step's effect has begun (e.g. UV on): no silent repeat now."""
+        self.state.data[IRREVERSIBLE] = True
+        await self._run.commit(
+            events=[EventRecord("step.irreversible", {"what": what}, self.step.name)]
+        )
+
+    def progress(self, done: float, total: float, label: str = "") -> None:
+        """Tell listeners how far a timed phase is (not stored)."""
+        self._run.emit("progress", self.step.name, done=done, total=total, label=label)
+
+    @contextlib.asynccontextmanager
+    async def no_pause(self, why: str) -> AsyncIterator[None]:
+        """A phase that must run to its end (e.g. UV on): a pause waits until after it."""
+        self._run.unpausable = why
+        try:
+            yield
+        finally:
+            self._run.unpausable = None
+        await self._run.pause_point()
+
+    async def wait(
+        self,
+        seconds: float,
+        *,
+        label: str,
+        key: str,
+        suspenders: Sequence[Suspender] = (),
+        tick: float = 1.0,
+        on_tick: Callable[[float], Any] | None = None,
+        pausable: bool = True,
+    ) -> float:
+        """Wait ``seconds`` of protocol time in ticks, checkpointing the time waited.
+
+        Time while a suspender holds is not counted. Resumed after a crash, the wait goes
+        on from the last checkpointed tick (stored under ``key`` in the step's data).
+
+        Returns the protocol time spent suspended.
+        """
+        waited = float(self.data.get(key, 0.0))
+        suspended = 0.0
+        last_saved = waited
+        while waited < seconds:
+            for suspender in suspenders:
+                suspended += await self._run.hold_while(suspender, self)
+            if pausable:
+                await self._run.pause_point()
+            step = min(tick, seconds - waited)
+            await self.clock.sleep(step)
+            waited += step
+            if on_tick is not None:
+                result = on_tick(step)
+                if asyncio.iscoroutine(result):
+                    await result
+            self.progress(waited, seconds, label)
+            if waited - last_saved >= max(10.0, tick) or waited >= seconds:
+                await self.checkpoint(**{key: waited})
+                last_saved = waited
+        return suspended
+
+
+class ProtocolRun:
+    """One execution of a protocol, persisted at every checkpoint.
+
+    Create with :meth:`create` (a new run row) or :meth:`open` (an existing run, to
+    resume), then ``await execute()``.
+    """
+
+    def __init__(
+        self,
+        protocol: ProtocolDefinition,
+        params: BaseModel,
+        recorder: Recorder,
+        state: RunState,
+        status: str,
+        *,
+        clock: Clock,
+        devices: Devices,
+        operator: Operator,
+        suspend_poll: float = 5.0,
+        suspend_limit: float = 600.0,
+    ) -> None:
+        self.protocol = protocol
+        self.params = params
+        self.recorder = recorder
+        self.state = state
+        self.status = status
+        self.clock = clock
+        self.devices = devices
+        self.operator = operator
+        self.steps = protocol.steps(params)
+        self.listeners: list[Listener] = []
+        self.unpausable: str | None = None
+        self.suspend_poll = suspend_poll
+        self.suspend_limit = suspend_limit
+        self._resume = asyncio.Event()
+        self._resume.set()
+        self._pause_requested = False
+        self._task: asyncio.Task[str] | None = None
+        self._abort_reason: str | None = None
+
+    # -- construction -------------------------------------------------------------------
+
+    @classmethod
+    def create(
+        cls,
+        protocol: ProtocolDefinition,
+        params: BaseModel,
+        db: Database,
+        actor: Actor,
+        sample_id: int | None,
+        **kwargs: Any,
+    ) -> ProtocolRun:
+        """Create a new run row and return a run ready to execute."""
+        with db.write() as session:
+            run = Run(
+                protocol=protocol.name,
+                protocol_version=protocol.version,
+                sample_id=sample_id,
+                operator=actor.operator,
+                station=actor.station,
+                status="created",
+                parameters=params.model_dump(mode="json"),
+                state=RunState().model_dump(mode="json"),
+            )
+            session.add(run)
+            session.flush()
+            run_id = run.id
+        return cls(protocol, params, Recorder(db, actor, run_id), RunState(), "created", **kwargs)
+
+    @classmethod
+    def open(
+        cls,
+        protocols: dict[str, ProtocolDefinition],
+        run_id: int,
+        db: Database,
+        actor: Actor,
+        **kwargs: Any,
+    ) -> ProtocolRun:
+        """Load an existing run to resume it; its protocol must be known."""
+        with db.read() as session:
+            row = session.get(Run, run_id)
+            if row is None:
+                raise LookupError(f"no run {run_id}")
+            name, version, params, state, status = (
+                row.protocol,
+                row.protocol_version,
+                row.parameters,
+                row.state,
+                row.status,
+            )
+        protocol = protocols.get(name)
+        if protocol is None:
+            raise LookupError(f"run {run_id} uses protocol {name!r}, which this station lacks")
+        if protocol.version != version:
+            raise LookupError(
+                f"run {run_id} was started with {name} {version}; this station "
+                f"has {protocol.version}"
+            )
+        clock = kwargs.get("clock")
+        run_state = RunState.model_validate(state or {})
+        if isinstance(clock, VirtualClock) and clock.now() < run_state.protocol_time:
+            # A dry run's time stands still while its process is dead.
+            kwargs["clock"] = VirtualClock(start=run_state.protocol_time, wall_start=clock.wall())
+        elif isinstance(clock, RealClock):
+            # On the bench, the time a dead process missed has passed all the same.
+            missed = 0.0
+            if run_state.wall_time is not None:
+                missed = max(0.0, (clock.wall() - run_state.wall_time).total_seconds())
+            kwargs["clock"] = RealClock(start=run_state.protocol_time + missed)
+        return cls(
+            protocol,
+            protocol.parameters.model_validate(params),
+            Recorder(db, actor, run_id),
+            run_state,
+            status,
+            **kwargs,
+        )
+
+    @property
+    def run_id(self) -> int:
+        """The run's database id."""
+        return self.recorder.run_id
+
+    # -- listeners and persistence --------------------------------------------------------
+
+    def emit(self, kind: str, step: str | None = None, **payload: Any) -> None:
+        """Tell every listener; a failing listener is logged, never fatal."""
+        event = EngineEvent(kind, step, payload)
+        for listener in list(self.listeners):
+            try:
+                listener(event)
+            except Exception:  # a broken display must not break the run
+                logger.exception("run %s: listener failed on %s", self.run_id, kind)
+
+    async def commit(
+        self,
+        *,
+        status: RunStatus | None = None,
+        current_step: str | None = None,
+        events: list[EventRecord] | None = None,
+        measurements: list[MeasurementRecord] | None = None,
+        sample_status: str | None = None,
+    ) -> list[int]:
+        """Persist the run state (with readings and events) in one transaction."""
+        self.state.protocol_time = self.clock.now()
+        self.state.wall_time = self.clock.wall()
+        for e in events or []:
+            e.time = e.time or self.clock.wall()
+        ids = await self.recorder.commit(
+            self.state,
+            status=status,
+            current_step=current_step,
+            events=events,
+            measurements=measurements,
+            sample_status=sample_status,
+            time=self.clock.wall(),
+        )
+        if status is not None:
+            self.status = status
+            self.emit("status", current_step, status=status, message=self.state.message)
+        for e in events or []:
+            self.emit(e.kind, e.step, **e.payload)
+        return ids
+
+    # -- operations -----------------------------------------------------------------------
+
+    def pause(self) -> None:
+        """Ask the run to pause at its next pause point."""
+        self._pause_requested = True
+        self._resume.clear()
+        self.emit("pause.requested", None, unpausable=self.unpausable)
+
+    def resume(self) -> None:
+        """Let a paused run go on."""
+        self._pause_requested = False
+        self._resume.set()
+
+    def abort(self, reason: str = "aborted by the operator") -> None:
+        """Abort the run: the current step is cancelled, devices go to their safe state."""
+        self._abort_reason = reason
+        self._resume.set()
+        if self._task is not None and not self._task.done():
+            self._task.cancel()
+
+    async def pause_point(self) -> None:
+        """Pause here if a pause was asked for (not inside an unpausable phase)."""
+        if self._abort_reason is not None:
+            raise RunAborted(self._abort_reason)
+        if not self._pause_requested or self.unpausable:
+            return
+        self.state.message = "paused by the operator"
+        await self.commit(status="paused", events=[EventRecord("run.paused")])
+        await self._resume.wait()
+        if self._abort_reason is not None:
+            raise RunAborted(self._abort_reason)
+        self.state.message = ""
+        await self.commit(status="running", events=[EventRecord("run.resumed")])
+
+    async def hold_while(self, suspender: Suspender, ctx: StepContext) -> float:
+        """Suspend while ``suspender`` holds; return the protocol time spent suspended."""
+        reason = await suspender.check()
+        if reason is None:
+            return 0.0
+        start = self.clock.now()
+        self.state.message = reason
+        await self.commit(
+            status="suspended",
+            events=[
+                EventRecord(
+                    "run.suspended", {"suspender": suspender.name, "reason": reason}, ctx.step.name
+                )
+            ],
+        )
+        while reason is not None:
+            if self.clock.now() - start >= self.suspend_limit:
+                choice = await ctx.choose(
+                    f"suspended/{ctx.step.name}/{suspender.name}",
+                    f"{reason} (for {self.clock.now() - start:.0f} s). Keep waiting or abort?",
+                    ("keep waiting", "abort"),
+                )
+                if choice == "abort":
+                    raise RunAborted(f"aborted while suspended: {reason}")
+                start = self.clock.now()
+            await self.clock.sleep(self.suspend_poll)
+            reason = await suspender.check()
+        held = self.clock.now() - start
+        self.state.message = ""
+        await self.commit(
+            status="running",
+            events=[EventRecord("run.unsuspended", {"suspender": suspender.name}, ctx.step.name)],
+        )
+        return held
+
+    async def execute(self) -> str:
+        """Run (or resume) to the end; return the final status."""
+        if self.status in FINISHED:
+            return self.status
+        self._task = asyncio.create_task(self._execute())
+        if isinstance(self.clock, VirtualClock):
+            self.clock.register(self._task)
+        try:
+            return await asyncio.shield(self._task)
+        finally:
+            self.recorder.close()
+
+    async def _safe(self, why: str) -> None:
+        try:
+            await self.devices.safe_state()
+        except Exception as exc:
+            logger.exception("run %s: safe state failed (%s)", self.run_id, why)
+            self.emit("safe_state.failed", None, error=str(exc))
+            raise
+        self.emit("safe_state", None, why=why)
+
+    async def _execute(self) -> str:
+        resumed = self.status != "created"
+        await self._safe("start-up")
+        await self.commit(
+            status="running",
+            events=[
+                EventRecord(
+                    "run.resumed" if resumed else "run.started",
+                    {"protocol": self.protocol.name, "version": self.protocol.version},
+                )
+            ],
+        )
+        try:
+            for step in self.steps:
+                if self.state.step(step.name).status in ("done", "skipped"):
+                    continue
+                await self._run_step(step)
+        except (RunAborted, asyncio.CancelledError) as exc:
+            reason = self._abort_reason or str(exc) or "aborted"
+            await self._safe("abort")
+            self.state.message = reason
+            await self.commit(
+                status="aborted", events=[EventRecord("run.aborted", {"reason": reason})]
+            )
+            return "aborted"
+        except RunScrapped as exc:
+            await self._safe("scrap")
+            self.state.message = str(exc)
+            await self.commit(
+                status="scrapped",
+                sample_status="scrapped",
+                events=[EventRecord("run.scrapped", {"reason": str(exc)})],
+            )
+            return "scrapped"
+        await self._safe("end of run")
+        self.state.message = ""
+        await self.commit(status="completed", events=[EventRecord("run.completed")])
+        return "completed"
+
+    async def _run_step(self, step: Step) -> None:
+        state = self.state.step(step.name)
+        if state.status in ("running", "interrupted") and self._irreversibly_started(step, state):
+            await self._decide_interrupted(step, state)
+        while True:
+            first = state.status == "pending"
+            state.status = "running"
+            if first or state.started_at is None:
+                state.attempts += 1
+                state.started_at = self.clock.now()
+            await self.commit(
+                current_step=step.name,
+                events=[
+                    EventRecord(
+                        "step.started" if first else "step.resumed",
+                        {"attempt": state.attempts, "title": step.title},
+                        step.name,
+                    )
+                ],
+            )
+            ctx = StepContext(self, step, state)
+            try:
+                await step.run(ctx)
+            except (RunAborted, RunScrapped, asyncio.CancelledError):
+                raise
+            except OperatorDeclined as exc:
+                await self._fault(step, state, f"operator declined: {exc}")
+                continue
+            except Exception as exc:  # device faults and the like: safe, pause, decide
+                logger.warning("run %s step %s failed: %s", self.run_id, step.name, exc)
+                await self._fault(step, state, f"{type(exc).__name__}: {exc}")
+                continue
+            state.status = "done"
+            state.finished_at = self.clock.now()
+            await self.commit(
+                events=[
+                    EventRecord(
+                        "step.completed",
+                        {
+                            "protocol_seconds": round(
+                                state.finished_at - (state.started_at or 0.0), 3
+                            )
+                        },
+                        step.name,
+                    )
+                ]
+            )
+            return
+
+    async def _fault(self, step: Step, state: StepState, message: str) -> None:
+        await self._safe(f"fault in {step.name}")
+        self.state.message = message
+        await self.commit(
+            status="paused", events=[EventRecord("step.fault", {"error": message}, step.name)]
+        )
+        ctx = StepContext(self, step, state)
+        choice = await ctx.choose(
+            f"fault/{step.name}",
+            f"{step.title or step.name}: {message}. Devices are in their safe state. "
+            "Retry once the fault is cleared, or abort the run?",
+            ("retry", "abort"),
+        )
+        if choice == "abort":
+            raise RunAborted(f"aborted after fault in {step.name}: {message}")
+        self.state.message = ""
+        await self.commit(status="running")
+        if self._irreversibly_started(step, state):
+            await self._decide_interrupted(step, state)
+
+    @staticmethod
+    def _irreversibly_started(step: Step, state: StepState) -> bool:
+        return not step.repeatable and bool(state.data.get(IRREVERSIBLE))
+
+    async def _decide_interrupted(self, step: Step, state: StepState) -> None:
+        await self.commit(
+            events=[
+                EventRecord(
+                    "step.interrupted",
+                    {"attempt": state.attempts, "data": dict(state.data)},
+                    step.name,
+                )
+            ]
+        )
+        state.status = "interrupted"
+        ctx = StepContext(self, step, state)
+        choice = await ctx.choose(
+            f"interrupted/{step.name}",
+            f"{step.title or step.name} was interrupted and cannot simply go on. Repeat it "
+            "on this sample, or scrap the sample?",
+            ("repeat", "scrap"),
+        )
+        if choice == "scrap":
+            raise RunScrapped(f"{step.name} interrupted; sample scrapped by the operator")
+        reason = await ctx.enter_text(f"repeat/{step.name}", f"Why repeat {step.name}?")
+        state.data = {}
+        state.status = "pending"
+        state.started_at = None
+        await self.commit(events=[EventRecord("step.repeat", {"reason": reason}, step.name)])
