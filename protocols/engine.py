@@ -28,10 +28,10 @@ from typing import Any, ClassVar, Protocol, TypeVar
 
 from pydantic import BaseModel
 
+from pmt_lab.clock import Clock, SystemClock, VirtualClock
 from pmt_lab.db import Database
 from pmt_lab.db.models import Run
 from pmt_lab.db.repository import Actor
-from pmt_lab.protocols.clock import Clock, RealClock, VirtualClock
 from pmt_lab.protocols.operator import (
     Choice,
     Confirmation,
@@ -167,7 +167,7 @@ class StepContext:
         Returns the measurement's id.
         """
         self.state.data.update(updates)
-        measurement.time = measurement.time or self.clock.wall()
+        measurement.time = measurement.time or self.clock.now()
         payload = {
             "quantity": measurement.quantity,
             "value": measurement.value,
@@ -384,15 +384,15 @@ class ProtocolRun:
             )
         clock = kwargs.get("clock")
         run_state = RunState.model_validate(state or {})
-        if isinstance(clock, VirtualClock) and clock.now() < run_state.protocol_time:
+        if isinstance(clock, VirtualClock) and clock.monotonic() < run_state.protocol_time:
             # A dry run's time stands still while its process is dead.
-            kwargs["clock"] = VirtualClock(start=run_state.protocol_time, wall_start=clock.wall())
-        elif isinstance(clock, RealClock):
+            kwargs["clock"] = VirtualClock(start=run_state.protocol_time, wall_start=clock.now())
+        elif isinstance(clock, SystemClock):
             # On the bench, the time a dead process missed has passed all the same.
             missed = 0.0
             if run_state.wall_time is not None:
-                missed = max(0.0, (clock.wall() - run_state.wall_time).total_seconds())
-            kwargs["clock"] = RealClock(start=run_state.protocol_time + missed)
+                missed = max(0.0, (clock.now() - run_state.wall_time).total_seconds())
+            kwargs["clock"] = SystemClock(start=run_state.protocol_time + missed)
         return cls(
             protocol,
             protocol.parameters.model_validate(params),
@@ -428,10 +428,10 @@ class ProtocolRun:
         sample_status: str | None = None,
     ) -> list[int]:
         """Persist the run state (with readings and events) in one transaction."""
-        self.state.protocol_time = self.clock.now()
-        self.state.wall_time = self.clock.wall()
+        self.state.protocol_time = self.clock.monotonic()
+        self.state.wall_time = self.clock.now()
         for e in events or []:
-            e.time = e.time or self.clock.wall()
+            e.time = e.time or self.clock.now()
         ids = await self.recorder.commit(
             self.state,
             status=status,
@@ -439,7 +439,7 @@ class ProtocolRun:
             events=events,
             measurements=measurements,
             sample_status=sample_status,
-            time=self.clock.wall(),
+            time=self.clock.now(),
         )
         if status is not None:
             self.status = status
@@ -487,7 +487,7 @@ class ProtocolRun:
         reason = await suspender.check()
         if reason is None:
             return 0.0
-        start = self.clock.now()
+        start = self.clock.monotonic()
         self.state.message = reason
         await self.commit(
             status="suspended",
@@ -498,18 +498,19 @@ class ProtocolRun:
             ],
         )
         while reason is not None:
-            if self.clock.now() - start >= self.suspend_limit:
+            if self.clock.monotonic() - start >= self.suspend_limit:
                 choice = await ctx.choose(
                     f"suspended/{ctx.step.name}/{suspender.name}",
-                    f"{reason} (for {self.clock.now() - start:.0f} s). Keep waiting or abort?",
+                    f"{reason} (for {self.clock.monotonic() - start:.0f} s). "
+                    "Keep waiting or abort?",
                     ("keep waiting", "abort"),
                 )
                 if choice == "abort":
                     raise RunAborted(f"aborted while suspended: {reason}")
-                start = self.clock.now()
+                start = self.clock.monotonic()
             await self.clock.sleep(self.suspend_poll)
             reason = await suspender.check()
-        held = self.clock.now() - start
+        held = self.clock.monotonic() - start
         self.state.message = ""
         await self.commit(
             status="running",
@@ -586,7 +587,7 @@ class ProtocolRun:
             state.status = "running"
             if first or state.started_at is None:
                 state.attempts += 1
-                state.started_at = self.clock.now()
+                state.started_at = self.clock.monotonic()
             await self.commit(
                 current_step=step.name,
                 events=[
@@ -610,7 +611,7 @@ class ProtocolRun:
                 await self._fault(step, state, f"{type(exc).__name__}: {exc}")
                 continue
             state.status = "done"
-            state.finished_at = self.clock.now()
+            state.finished_at = self.clock.monotonic()
             await self.commit(
                 events=[
                     EventRecord(

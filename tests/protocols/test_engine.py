@@ -12,11 +12,11 @@ import pytest
 from pydantic import BaseModel, Field
 from sqlalchemy import select
 
+from pmt_lab.clock import VirtualClock
 from pmt_lab.config import load_settings
 from pmt_lab.db import Database, open_database
 from pmt_lab.db.models import Event, Measurement, Run, Sample
 from pmt_lab.db.repository import Actor, create_batch, create_samples
-from pmt_lab.protocols.clock import VirtualClock
 from pmt_lab.protocols.engine import ProtocolDefinition, ProtocolRun, Step, StepContext
 from pmt_lab.protocols.operator import MeasurementRequest, ScriptedOperator
 
@@ -190,7 +190,7 @@ async def test_crash_anywhere_then_resume_loses_and_duplicates_nothing(db: Datab
         devices=devices,
         operator=ScriptedOperator(measure_default=weigh),
     )
-    assert resumed.clock.now() == 1800.0  # the virtual clock continues the run's time
+    assert resumed.clock.monotonic() == 1800.0  # the virtual clock continues the run's time
     assert await resumed.execute() == "completed"
     assert _masses(db) == [1.0, 2.0, 3.0]
     kinds = [k for _, k in _events(db, first.run_id)]
@@ -357,7 +357,7 @@ async def test_suspender_holds_the_countdown(db: Database) -> None:
             self.clock = clock
 
         async def check(self) -> str | None:
-            return "balance not stable" if 10 <= self.clock.now() < 40 else None
+            return "balance not stable" if 10 <= self.clock.monotonic() < 40 else None
 
     class Timed(Step):
         name = "timed"
@@ -380,7 +380,7 @@ async def test_suspender_holds_the_countdown(db: Database) -> None:
     )
     assert await run.execute() == "completed"
     assert run.state.steps["timed"].data["held"] == 30
-    assert run.clock.now() == 90
+    assert run.clock.monotonic() == 90
     kinds = [k for _, k in _events(db, run.run_id)]
     assert kinds == [
         "run.started",
@@ -399,7 +399,7 @@ def test_parameters_are_validated() -> None:
 
 def test_protocols_never_import_textual() -> None:
     code = (
-        "import sys, pmt_lab.protocols.engine, pmt_lab.protocols.clock, "
+        "import sys, pmt_lab.protocols.engine, pmt_lab.clock, "
         "pmt_lab.protocols.operator, pmt_lab.protocols.recorder\n"
         "import pkgutil, importlib, pmt_lab.protocols as p\n"
         "for m in pkgutil.walk_packages(p.__path__, 'pmt_lab.protocols.'):\n"
@@ -413,7 +413,7 @@ def test_protocols_never_import_textual() -> None:
 async def test_real_clock_resume_counts_the_time_the_process_was_dead(db: Database) -> None:
     import datetime as dt
 
-    from pmt_lab.protocols.clock import RealClock
+    from pmt_lab.clock import SystemClock
 
     run = _new_run(db, ScriptedOperator(), FakeDevices())
     with db.write() as session:
@@ -427,9 +427,9 @@ async def test_real_clock_resume_counts_the_time_the_process_was_dead(db: Databa
         run.run_id,
         db,
         ACTOR,
-        clock=RealClock(),
+        clock=SystemClock(),
         devices=FakeDevices(),
         operator=ScriptedOperator(),
     )
-    assert 100 + 7200 <= resumed.clock.now() < 100 + 7200 + 60
+    assert 100 + 7200 <= resumed.clock.monotonic() < 100 + 7200 + 60
     resumed.recorder.close()

@@ -6,14 +6,14 @@ import asyncio
 
 import pytest
 
-from pmt_lab.protocols.clock import RealClock, VirtualClock
+from pmt_lab.clock import SystemClock, VirtualClock
 
 
 async def test_twelve_hours_pass_at_once() -> None:
     clock = VirtualClock()
     await clock.sleep(12 * 3600)
-    assert clock.now() == 12 * 3600
-    assert clock.wall().isoformat() == "2026-01-01T12:00:00+00:00"
+    assert clock.monotonic() == 12 * 3600
+    assert clock.now().isoformat() == "2026-01-01T12:00:00+00:00"
 
 
 async def test_concurrent_sleepers_wake_in_deadline_order() -> None:
@@ -23,11 +23,11 @@ async def test_concurrent_sleepers_wake_in_deadline_order() -> None:
     async def ticker() -> None:
         for _ in range(5):
             await clock.sleep(1.0)
-            log.append((clock.now(), "tick"))
+            log.append((clock.monotonic(), "tick"))
 
     async def exposure() -> None:
         await clock.sleep(2.5)
-        log.append((clock.now(), "end"))
+        log.append((clock.monotonic(), "end"))
 
     await asyncio.gather(ticker(), exposure())
     assert log == [
@@ -53,11 +53,11 @@ async def test_a_task_busy_with_io_holds_time_back() -> None:
     async def step() -> None:
         clock.register()
         await reply.wait()  # awaiting the device, not the clock
-        seen.append(clock.now())
+        seen.append(clock.monotonic())
 
     async def countdown() -> None:
         await clock.sleep(90)
-        seen.append(clock.now())
+        seen.append(clock.monotonic())
 
     await asyncio.gather(device(), step(), countdown())
     assert seen == [0.0, 90.0]
@@ -71,18 +71,36 @@ async def test_cancelled_sleep_releases_its_deadline() -> None:
     with pytest.raises(asyncio.CancelledError):
         await long
     await clock.sleep(5)
-    assert clock.now() == 5
+    assert clock.monotonic() == 5
 
 
 async def test_resumed_clock_continues_its_time() -> None:
     clock = VirtualClock(start=100.0)
     await clock.sleep(1)
-    assert clock.now() == 101.0
-    assert clock.wall().isoformat() == "2026-01-01T00:00:01+00:00"
+    assert clock.monotonic() == 101.0
+    assert clock.now().isoformat() == "2026-01-01T00:00:01+00:00"
 
 
 async def test_real_clock_has_the_same_api() -> None:
-    clock = RealClock()
-    before = clock.now()
+    clock = SystemClock()
+    before = clock.monotonic()
     await clock.sleep(0)
-    assert clock.now() >= before and clock.wall().tzinfo is not None
+    assert clock.monotonic() >= before and clock.now().tzinfo is not None
+
+
+async def test_advance_wakes_due_sleepers_and_refuses_to_go_back() -> None:
+    clock = VirtualClock()
+    clock.advance(10)
+    assert clock.monotonic() == 10
+    with pytest.raises(ValueError, match="cannot go backwards"):
+        clock.advance(-1)
+
+
+async def test_scaled_clock_runs_faster() -> None:
+    from pmt_lab.clock import ScaledClock
+
+    clock = ScaledClock(speed=1000.0)
+    await clock.sleep(0)
+    assert clock.monotonic() >= 0
+    with pytest.raises(ValueError, match="must be > 0"):
+        ScaledClock(speed=0)

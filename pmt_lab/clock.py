@@ -1,17 +1,20 @@
-"""Clocks that protocol steps time themselves against.
+"""Clocks the station runs on: the system clock, a scaled clock and a virtual clock.
 
-Steps never call :func:`asyncio.sleep` or :func:`time.monotonic` directly; they get a
-clock. Both clocks have the same API:
+Every wait that belongs to the lab's time (an exposure, a swelling interval, a balance
+settling) goes through a :class:`Clock`; protocol steps and simulators never call
+:func:`asyncio.sleep` or :func:`time.monotonic` themselves. All clocks share one API:
 
-- :meth:`Clock.now` — protocol time in s, monotonic, for timing;
-- :meth:`Clock.wall` — timezone-aware UTC wall time, for records;
-- :meth:`Clock.sleep` — wait protocol time.
+- :meth:`Clock.monotonic` — time in s for timing (only differences are meaningful);
+- :meth:`Clock.now` — timezone-aware UTC wall time, for records;
+- :meth:`Clock.sleep` — wait this clock's time.
 
-:class:`RealClock` is the bench. :class:`VirtualClock` is for dry runs and tests: time
-stands still while any task that uses the clock is busy, and jumps to the next deadline
-the moment every such task is waiting on the clock — so a 12 h swelling passes in
-milliseconds, in the same order of events as on the bench. Device I/O keeps real
-timeouts: a task awaiting a device is busy, so the virtual clock does not advance past it.
+:class:`SystemClock` is the bench. :class:`ScaledClock` is a simulator's speed switch for
+standalone runs. :class:`VirtualClock` is for dry runs and tests: time stands still while
+any task that uses the clock is busy, and jumps to the next deadline the moment every such
+task waits on the clock — a 12 h swelling passes in milliseconds, with events in the same
+order as on the bench. Transport read timeouts are *not* on this clock: they guard real
+I/O and run on wall time, and a task awaiting a device is busy, so virtual time does not
+run past it. Nothing here touches a device, a file or a screen.
 """
 
 from __future__ import annotations
@@ -23,25 +26,29 @@ import itertools
 import logging
 import time
 import weakref
-from typing import Protocol
+from typing import Protocol, runtime_checkable
 
 logger = logging.getLogger(__name__)
 
 
+@runtime_checkable
 class Clock(Protocol):
-    """What steps may ask of a clock."""
+    """What the station needs from a clock; all times in s."""
 
-    def now(self) -> float:
-        """Return protocol time in s (monotonic; only differences are meaningful)."""
+    def monotonic(self) -> float:
+        """Return a monotonic time in s (only differences are meaningful)."""
+        ...
 
-    def wall(self) -> dt.datetime:
-        """Return the wall time, timezone-aware UTC."""
+    def now(self) -> dt.datetime:
+        """Return the current time as an aware UTC datetime (for records)."""
+        ...
 
     async def sleep(self, seconds: float) -> None:
-        """Wait ``seconds`` of protocol time."""
+        """Wait ``seconds`` of this clock's time (zero or negative: just yield)."""
+        ...
 
 
-class RealClock:
+class SystemClock:
     """The bench clock: monotonic time for timing, the system clock for records.
 
     Parameters
@@ -55,17 +62,48 @@ class RealClock:
         self._start = float(start)
         self._origin = time.monotonic()
 
-    def now(self) -> float:
-        """Return protocol time: ``start`` plus monotonic time since construction."""
+    def monotonic(self) -> float:
+        """Return ``start`` plus :func:`time.monotonic` time since construction, in s."""
         return self._start + time.monotonic() - self._origin
 
-    def wall(self) -> dt.datetime:
+    def now(self) -> dt.datetime:
         """Return the current UTC time."""
         return dt.datetime.now(dt.UTC)
 
     async def sleep(self, seconds: float) -> None:
         """Wait on the event loop."""
         await asyncio.sleep(max(0.0, seconds))
+
+
+class ScaledClock:
+    """Wall time sped up by ``speed``: with ``speed=60`` one wall second is one clock minute.
+
+    Parameters
+    ----------
+    speed
+        Clock seconds per wall second, > 0.
+    start
+        The UTC datetime the clock reads at construction (default: now).
+    """
+
+    def __init__(self, speed: float, start: dt.datetime | None = None) -> None:
+        if not speed > 0:
+            raise ValueError(f"speed = {speed!r}: must be > 0")
+        self.speed = speed
+        self._origin = time.monotonic()
+        self._start = start if start is not None else dt.datetime.now(dt.UTC)
+
+    def monotonic(self) -> float:
+        """Return scaled seconds since construction."""
+        return (time.monotonic() - self._origin) * self.speed
+
+    def now(self) -> dt.datetime:
+        """Return the start datetime plus the scaled elapsed time."""
+        return self._start + dt.timedelta(seconds=self.monotonic())
+
+    async def sleep(self, seconds: float) -> None:
+        """Sleep ``seconds / speed`` of wall time."""
+        await asyncio.sleep(max(0.0, seconds) / self.speed)
 
 
 #: Event-loop turns the virtual clock waits, once every user is asleep, before it jumps:
@@ -81,8 +119,8 @@ class VirtualClock:
     start
         Protocol time to start at, in s (a resumed dry run continues its own time).
     wall_start
-        Wall time that corresponds to ``start``; default 2026-01-01T00:00Z, so records
-        of a dry run are recognisable and reproducible.
+        UTC datetime that corresponds to ``start``; default 2026-01-01T00:00Z, so the
+        records of a dry run are recognisable and reproducible.
     """
 
     def __init__(self, start: float = 0.0, wall_start: dt.datetime | None = None) -> None:
@@ -95,13 +133,24 @@ class VirtualClock:
         self._asleep: weakref.WeakSet[asyncio.Task[object]] = weakref.WeakSet()
         self._advance_scheduled = False
 
-    def now(self) -> float:
-        """Return virtual protocol time in s."""
+    def monotonic(self) -> float:
+        """Return the virtual time in s."""
         return self._now
 
-    def wall(self) -> dt.datetime:
-        """Return the wall time matching :meth:`now`."""
+    def now(self) -> dt.datetime:
+        """Return the wall time matching :meth:`monotonic`."""
         return self._wall_start + dt.timedelta(seconds=self._now - self._start)
+
+    def advance(self, seconds: float) -> None:
+        """Move the time forward by ``seconds`` (>= 0), waking sleepers now due."""
+        if seconds < 0:
+            raise ValueError(f"seconds = {seconds!r}: the clock cannot go backwards")
+        self._now += seconds
+        while self._sleepers and self._sleepers[0][0] <= self._now:
+            _, _, future, task = heapq.heappop(self._sleepers)
+            if not future.done():
+                self._asleep.discard(task)
+                future.set_result(None)
 
     def register(self, task: asyncio.Task[object] | None = None) -> None:
         """Count ``task`` (default: the current one) as a user before its first sleep.
