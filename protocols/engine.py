@@ -54,6 +54,9 @@ logger = logging.getLogger(__name__)
 
 T = TypeVar("T")
 
+#: Protocol time (s) between checkpoints of a long wait: a crash repeats at most this much.
+CHECKPOINT_EVERY = 300.0
+
 #: Step-data key set once a non-repeatable step's physical effect has begun.
 IRREVERSIBLE = "irreversible_started"
 
@@ -223,6 +226,10 @@ class StepContext:
         await self._run.pause_point()
         return answer
 
+    async def hold_while(self, suspender: Suspender) -> float:
+        """Suspend while ``suspender`` holds; return the protocol time spent suspended."""
+        return await self._run.hold_while(suspender, self)
+
     async def mark_irreversible(self, what: str) -> None:
         """Record that the step's effect has begun (e.g. UV on): no silent repeat now."""
         self.state.data[IRREVERSIBLE] = True
@@ -278,7 +285,7 @@ class StepContext:
                 if asyncio.iscoroutine(result):
                     await result
             self.progress(waited, seconds, label)
-            if waited - last_saved >= max(10.0, tick) or waited >= seconds:
+            if waited - last_saved >= max(CHECKPOINT_EVERY, tick) or waited >= seconds:
                 await self.checkpoint(**{key: waited})
                 last_saved = waited
         return suspended

@@ -1,0 +1,471 @@
+"""The PMT fabrication protocol (pmt-paper-facts.md, "Protocol steps").
+
+measure parent film (Table 1 step 1) → swell to constant mass → measure (2) → PET
+sandwich on the LCD, measure (3) → expose 80–90 s → measure (4) → acetone wash, measure
+(5) → dry, measure (6) → post-cure 5 min at ~20 mW/cm² → scan → summary.
+
+Every parameter has the paper's value (or, where the paper gives none, a station default
+said so in its docstring) and a validated range. Protocols never import a user interface.
+"""
+
+from __future__ import annotations
+
+import logging
+from typing import Literal, Self
+
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from pmt_lab.protocols.engine import ProtocolDefinition, Step, StepContext
+from pmt_lab.protocols.mass_constancy import MassConstancy
+from pmt_lab.protocols.operator import MeasurementRequest
+from pmt_lab.protocols.pmt_devices import PMTDevices
+from pmt_lab.protocols.recorder import MeasurementRecord
+
+logger = logging.getLogger(__name__)
+
+HOUR = 3600.0
+#: The paper's exposure window, s: shortest time that cures through the full thickness.
+EXPOSURE_WINDOW = (80.0, 90.0)
+
+
+class PMTParameters(BaseModel):
+    """Parameters of the PMT protocol; times in s, irradiance in mW/cm²."""
+
+    model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True, frozen=True)
+
+    weigh_interval: float = Field(default=1800.0, ge=60.0, le=6 * HOUR)
+    """Time between blot-and-weigh prompts while swelling (station default 30 min)."""
+    mass_epsilon: float = Field(default=0.005, gt=0.0, le=0.05)
+    """Relative mass change below which a weighing counts as constant (0.5 %)."""
+    mass_consecutive: int = Field(default=2, ge=1, le=10)
+    """Consecutive constant weighings needed."""
+    swelling_min: float = Field(default=12 * HOUR, ge=0.0, le=72 * HOUR)
+    """Shortest immersion in the second monomer (paper: ≥ 12 h)."""
+    swelling_max: float = Field(default=48 * HOUR, ge=HOUR, le=168 * HOUR)
+    """Immersion after which the operator decides (station default 48 h)."""
+    balance_timeout: float = Field(default=60.0, gt=0.0, le=600.0)
+    """Longest wait for a stable balance reading."""
+    exposure: float = Field(default=85.0, gt=0.0, le=600.0)
+    """LCD exposure time (paper: 80–90 s; outside only with an override reason)."""
+    exposure_override_reason: str | None = Field(default=None, min_length=10, max_length=500)
+    """Why the exposure lies outside 80–90 s (required for any such value)."""
+    wash: float = Field(default=1800.0, ge=60.0, le=4 * HOUR)
+    """Acetone wash time (the paper gives none; station default 30 min)."""
+    drying_mode: Literal["timed", "constant-mass"] = "timed"
+    """Dry for a fixed time, or until the mass is constant."""
+    drying: float = Field(default=24 * HOUR, ge=600.0, le=168 * HOUR)
+    """Drying time (timed) or the longest drying (constant mass); station default 24 h."""
+    postcure: float = Field(default=300.0, ge=10.0, le=3600.0)
+    """Post-cure time at the target irradiance (paper: 5 min)."""
+    irradiance: float = Field(default=20.0, gt=0.0, le=200.0)
+    """Post-cure irradiance at the film (paper: ~20 mW/cm²)."""
+    irradiance_tolerance: float = Field(default=0.10, gt=0.0, le=0.5)
+    """Allowed relative deviation of the irradiance; outside it the post-cure is suspended."""
+    irradiance_interval: float = Field(default=10.0, ge=1.0, le=60.0)
+    """How often the irradiance is read during the post-cure."""
+    scan: bool = True
+    """Ask for the scan file after the post-cure."""
+
+    @model_validator(mode="after")
+    def _check(self) -> Self:
+        low, high = EXPOSURE_WINDOW
+        if not low <= self.exposure <= high and self.exposure_override_reason is None:
+            raise ValueError(
+                f"exposure = {self.exposure:g} s is outside the paper's {low:g}–{high:g} s; "
+                "give exposure_override_reason to use it anyway"
+            )
+        if self.swelling_max < self.swelling_min:
+            raise ValueError(
+                f"swelling_max = {self.swelling_max:g} s is shorter than swelling_min = "
+                f"{self.swelling_min:g} s"
+            )
+        return self
+
+
+def _params(ctx: StepContext) -> PMTParameters:
+    assert isinstance(ctx.params, PMTParameters)
+    return ctx.params
+
+
+def _devices(ctx: StepContext) -> PMTDevices:
+    return ctx.devices  # type: ignore[return-value]
+
+
+#: Plausible ranges of hand measurements (mm).
+LENGTH_RANGE = (5.0, 100.0)
+THICKNESS_RANGE = (0.05, 5.0)
+
+
+class MeasureStep(Step):
+    """Ask for the coupon lengths (and thickness) of one Table 1 step."""
+
+    def __init__(
+        self,
+        name: str,
+        title: str,
+        table1_step: int,
+        readings: tuple[tuple[str, str], ...],
+        prompt: str,
+    ) -> None:
+        self.name = name  # type: ignore[misc]
+        self.title = title  # type: ignore[misc]
+        self.table1_step = table1_step
+        self.readings = readings
+        self.prompt = prompt
+
+    async def run(self, ctx: StepContext) -> None:
+        """Ask for each reading not yet recorded."""
+        done: list[str] = list(ctx.data.get("done", []))
+        for quantity, region in self.readings:
+            key = f"measure/{self.name}/{quantity}/{region}"
+            if key in done:
+                continue
+            low, high = THICKNESS_RANGE if quantity == "thickness" else LENGTH_RANGE
+            text = f"{self.prompt}: {quantity} of the {region} coupon (mm)"
+            request = MeasurementRequest(key, text, quantity, "mm", low, high, region)
+            await ctx.measure(request, self.table1_step, done=[*done, key])
+            done.append(key)
+
+
+class SwellingStep(Step):
+    """Immerse, then blot-and-weigh at an interval until the mass is constant."""
+
+    name = "swelling"
+    title = "Swelling in the second monomer"
+
+    async def run(self, ctx: StepContext) -> None:
+        """Weigh until constant (or the operator decides past the maximum)."""
+        p = _params(ctx)
+        criterion = MassConstancy(
+            p.mass_epsilon, p.mass_consecutive, p.swelling_min, p.swelling_max
+        )
+        if "immersed_at" not in ctx.data:
+            await ctx.confirm(
+                "swelling/immerse",
+                "Immerse the film in the MMA/TEGDMA monomer; confirm when it is in",
+            )
+            await ctx.checkpoint(immersed_at=ctx.clock.monotonic(), weighings=[])
+        while True:
+            weighings: list[list[float]] = ctx.data["weighings"]
+            n = len(weighings)
+            await ctx.wait(
+                p.weigh_interval, label=f"until weighing {n + 1}", key=f"interval{n}", tick=60.0
+            )
+            await ctx.confirm(
+                f"swelling/blot/{n}", "Take the film out, blot it dry and place it on the balance"
+            )
+            reading = await _devices(ctx).balance.weigh(timeout=p.balance_timeout)
+            now = ctx.clock.monotonic()
+            weighings = [*weighings, [now, reading.mass]]
+            await ctx.record(
+                MeasurementRecord(2, "mass", reading.mass, "g", None, "balance"),
+                kind="weighing",
+                weighings=weighings,
+            )
+            await ctx.confirm(f"swelling/return/{n}", "Put the film back into the monomer")
+            verdict = criterion.evaluate([(t, m) for t, m in weighings], ctx.data["immersed_at"])
+            await ctx.event(
+                "mass_constancy",
+                state=verdict.state,
+                reason=verdict.reason,
+                weighings=len(weighings),
+                elapsed_h=round(verdict.elapsed / HOUR, 3),
+            )
+            if verdict.state == "constant":
+                return
+            if verdict.state == "overdue":
+                choice = await ctx.choose(
+                    f"swelling/overdue/{n}",
+                    f"{verdict.reason}. What now?",
+                    ("keep swelling", "accept as constant", "abort"),
+                )
+                if choice == "accept as constant":
+                    await ctx.enter_text(f"swelling/accept/{n}", "Why accept it as constant?")
+                    return
+                if choice == "abort":
+                    from pmt_lab.protocols.engine import RunAborted
+
+                    raise RunAborted(f"swelling not constant: {verdict.reason}")
+
+
+class ExposureStep(Step):
+    """Deliver the job, then time the operator-started exposure on the station clock."""
+
+    name = "exposure"
+    title = "LCD exposure (405 nm)"
+    repeatable = False
+    hazard = "UV (printer LCD)"
+
+    async def run(self, ctx: StepContext) -> None:
+        """Deliver, confirm start, count down, confirm end, record."""
+        p = _params(ctx)
+        if p.exposure_override_reason is not None:
+            await ctx.event(
+                "exposure.override", exposure=p.exposure, reason=p.exposure_override_reason
+            )
+        if "delivery" not in ctx.data:
+            delivery = await _devices(ctx).printer.deliver_job(p.exposure)
+            await ctx.checkpoint(delivery=delivery.__dict__)
+            await ctx.event("job.delivered", **delivery.__dict__)
+        delivery_info = ctx.data["delivery"]
+        await ctx.confirm(
+            "exposure/start",
+            f"On the printer, select {delivery_info['filename']} and press Print. "
+            "Confirm the moment the LCD lights up.",
+        )
+        started = ctx.clock.monotonic()
+        await ctx.mark_irreversible("LCD exposure started")
+        await ctx.checkpoint(started_at=started, started_wall=ctx.clock.now().isoformat())
+        async with ctx.no_pause("the printer is exposing"):
+            await ctx.wait(p.exposure, label="exposure", key="exposed_s", tick=1.0, pausable=False)
+            await ctx.confirm(
+                "exposure/end",
+                f"{p.exposure:g} s have passed. Confirm when the printer's LCD is dark.",
+            )
+        measured = ctx.clock.monotonic() - started
+        await ctx.record(
+            MeasurementRecord(4, "exposure", measured, "s", "irr", delivery_info["printer"]),
+            kind="exposure.recorded",
+            measured_exposure=measured,
+        )
+        await ctx.event(
+            "exposure.record",
+            planned=p.exposure,
+            measured=round(measured, 3),
+            file_sha256=delivery_info["sha256"],
+            filename=delivery_info["filename"],
+            pixel_pitch_x=delivery_info["pixel_pitch_x"],
+            pixel_pitch_y=delivery_info["pixel_pitch_y"],
+            started=ctx.data["started_wall"],
+            ended=ctx.clock.now().isoformat(),
+        )
+
+
+class TimedStep(Step):
+    """Start something, wait a fixed time, confirm its end (acetone wash, timed drying)."""
+
+    def __init__(self, name: str, title: str, start: str, end: str, seconds_of: str) -> None:
+        self.name = name  # type: ignore[misc]
+        self.title = title  # type: ignore[misc]
+        self.start = start
+        self.end = end
+        self.seconds_of = seconds_of
+
+    async def run(self, ctx: StepContext) -> None:
+        """Confirm start, wait, confirm end."""
+        seconds = float(getattr(_params(ctx), self.seconds_of))
+        if not ctx.data.get("started"):
+            await ctx.confirm(f"{self.name}/start", self.start)
+            await ctx.checkpoint(started=True)
+        await ctx.wait(seconds, label=self.title, key="waited_s", tick=10.0)
+        await ctx.confirm(f"{self.name}/end", self.end)
+
+
+class DryingStep(Step):
+    """Dry for a fixed time, or weigh at an interval until the mass is constant."""
+
+    name = "drying"
+    title = "Drying"
+
+    async def run(self, ctx: StepContext) -> None:
+        """Dry as the parameters say."""
+        p = _params(ctx)
+        if not ctx.data.get("started"):
+            await ctx.confirm("drying/start", "Lay the film out to dry")
+            await ctx.checkpoint(started=True, started_at=ctx.clock.monotonic(), weighings=[])
+        if p.drying_mode == "timed":
+            await ctx.wait(p.drying, label="drying", key="waited_s", tick=60.0)
+            await ctx.confirm("drying/end", "Drying time is over: check that the film is dry")
+            return
+        criterion = MassConstancy(p.mass_epsilon, p.mass_consecutive, 0.0, p.drying)
+        while True:
+            weighings: list[list[float]] = ctx.data["weighings"]
+            n = len(weighings)
+            await ctx.wait(
+                p.weigh_interval, label=f"until weighing {n + 1}", key=f"interval{n}", tick=60.0
+            )
+            await ctx.confirm(f"drying/weigh/{n}", "Place the drying film on the balance")
+            reading = await _devices(ctx).balance.weigh(timeout=p.balance_timeout)
+            weighings = [*weighings, [ctx.clock.monotonic(), reading.mass]]
+            await ctx.record(
+                MeasurementRecord(6, "mass", reading.mass, "g", None, "balance"),
+                kind="weighing",
+                weighings=weighings,
+            )
+            verdict = criterion.evaluate([(t, m) for t, m in weighings], ctx.data["started_at"])
+            await ctx.event(
+                "mass_constancy",
+                state=verdict.state,
+                reason=verdict.reason,
+                weighings=len(weighings),
+            )
+            if verdict.state == "constant":
+                return
+            if verdict.state == "overdue":
+                choice = await ctx.choose(
+                    f"drying/overdue/{n}",
+                    f"{verdict.reason}. What now?",
+                    ("keep drying", "accept as dry"),
+                )
+                if choice == "accept as dry":
+                    return
+
+
+class IrradianceInTolerance:
+    """Suspender: the lamp's irradiance at the film is outside target ± tolerance."""
+
+    name = "irradiance"
+
+    def __init__(self, devices: PMTDevices, target: float, tolerance: float) -> None:
+        self.devices = devices
+        self.target = target
+        self.tolerance = tolerance
+        self.last: float | None = None
+
+    async def check(self) -> str | None:
+        """Read the radiometer; return why not, or ``None``."""
+        self.last = await self.devices.radiometer.irradiance()
+        low, high = self.target * (1 - self.tolerance), self.target * (1 + self.tolerance)
+        if low <= self.last <= high:
+            return None
+        return (
+            f"irradiance {self.last:.1f} mW/cm² outside {low:.1f}–{high:.1f} mW/cm² "
+            "(lamp warming up or drifting?)"
+        )
+
+
+class PostCureStep(Step):
+    """Lamp on, irradiance checked, dose integrated over the cure, lamp off verified."""
+
+    name = "postcure"
+    title = "Post-cure (405 nm flood lamp)"
+    repeatable = False
+    hazard = "UV (flood lamp)"
+
+    async def run(self, ctx: StepContext) -> None:
+        """Cure for ``postcure`` s of in-tolerance irradiance and record the dose."""
+        p = _params(ctx)
+        devices = _devices(ctx)
+        await ctx.confirm(
+            "postcure/place",
+            "Place the dried film under the lamp, then close "
+            "the shield; confirm to switch the lamp on",
+        )
+        guard = IrradianceInTolerance(devices, p.irradiance, p.irradiance_tolerance)
+        dose = float(ctx.data.get("dose_mj", 0.0))
+        samples: list[float] = list(ctx.data.get("irradiance_samples", []))
+        await ctx.mark_irreversible("lamp on")
+        try:
+            await devices.lamp.switch_on()
+            await ctx.event("lamp.on", target=p.irradiance)
+            async with ctx.no_pause("the lamp is on"):
+                while float(ctx.data.get("cured_s", 0.0)) < p.postcure:
+                    held = await ctx.hold_while(guard)
+                    value = (
+                        guard.last
+                        if guard.last is not None
+                        else await devices.radiometer.irradiance()
+                    )
+                    step = min(
+                        p.irradiance_interval, p.postcure - float(ctx.data.get("cured_s", 0.0))
+                    )
+                    await ctx.clock.sleep(step)
+                    dose += value * (step + held)  # the lamp was on while suspended too
+                    samples.append(value)
+                    cured = float(ctx.data.get("cured_s", 0.0)) + step
+                    ctx.progress(cured, p.postcure, "post-cure")
+                    await ctx.record(
+                        MeasurementRecord(6, "irradiance", value, "mW/cm²", None, "radiometer"),
+                        kind="irradiance",
+                        cured_s=cured,
+                        dose_mj=dose,
+                        irradiance_samples=samples,
+                    )
+        finally:
+            await devices.lamp.switch_off()
+        await ctx.event("lamp.off", verified=True)
+        await ctx.record(
+            MeasurementRecord(6, "dose", dose / 1000.0, "J/cm²", None, "radiometer"),
+            kind="dose",
+            dose_j=dose / 1000.0,
+        )
+
+
+class ScanStep(Step):
+    """Ask for the scan (STL) of the cured film."""
+
+    name = "scan"
+    title = "Scan"
+
+    async def run(self, ctx: StepContext) -> None:
+        """Record the scan file the operator names (evaluation comes later)."""
+        if not _params(ctx).scan:
+            await ctx.event("scan.skipped", reason="scan disabled for this run")
+            return
+        path = await ctx.enter_text("scan/file", "Scan the film and give the STL file's path")
+        await ctx.checkpoint(scan_file=path)
+        await ctx.event("scan.named", file=path)
+
+
+def build_steps(params: BaseModel) -> list[Step]:
+    """Return the PMT protocol's steps (the same for every parameter set)."""
+    return [
+        MeasureStep(
+            "measure_initial",
+            "Measure the parent film",
+            1,
+            (("thickness", "non"), ("length", "irr"), ("length", "non")),
+            "Cut 2 × 2 cm coupons and measure",
+        ),
+        SwellingStep(),
+        MeasureStep(
+            "measure_swollen",
+            "Measure the swollen film",
+            2,
+            (("length", "irr"), ("length", "non")),
+            "After swelling, measure",
+        ),
+        MeasureStep(
+            "sandwich",
+            "PET sandwich on the LCD",
+            3,
+            (("length", "irr"),),
+            "Sandwich the film between PET films on the LCD and measure",
+        ),
+        ExposureStep(),
+        MeasureStep(
+            "measure_exposed",
+            "Measure after UV",
+            4,
+            (("length", "irr"),),
+            "Take the film out of the sandwich and measure",
+        ),
+        TimedStep(
+            "wash",
+            "Acetone wash",
+            "Put the film into acetone",
+            "Take the film out of the acetone",
+            "wash",
+        ),
+        MeasureStep(
+            "measure_washed",
+            "Measure after the wash",
+            5,
+            (("length", "irr"), ("length", "non")),
+            "After the wash, measure",
+        ),
+        DryingStep(),
+        MeasureStep(
+            "measure_dried",
+            "Measure after drying",
+            6,
+            (("length", "irr"), ("length", "non")),
+            "After drying, measure",
+        ),
+        PostCureStep(),
+        ScanStep(),
+    ]
+
+
+PMT_PROTOCOL = ProtocolDefinition("pmt", "1", PMTParameters, build_steps)
+PROTOCOLS = {PMT_PROTOCOL.name: PMT_PROTOCOL}

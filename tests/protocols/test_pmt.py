@@ -1,0 +1,246 @@
+"""The PMT protocol on fake devices: exact step/event sequence, mass constancy,
+exposure window, post-cure dose and suspension, parameter validation."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import pytest
+from pydantic import ValidationError
+from sqlalchemy import select
+
+from pmt_lab.clock import VirtualClock
+from pmt_lab.config import load_settings
+from pmt_lab.db import Database, open_database
+from pmt_lab.db.models import Event, Measurement
+from pmt_lab.db.repository import Actor, create_batch, create_samples
+from pmt_lab.protocols.engine import ProtocolRun
+from pmt_lab.protocols.mass_constancy import MassConstancy
+from pmt_lab.protocols.operator import MeasurementRequest, ScriptedOperator
+from pmt_lab.protocols.pmt import PMT_PROTOCOL, PMTParameters
+from pmt_lab.protocols.pmt_devices import JobDelivery
+
+ACTOR = Actor("ada", "bench-1")
+H = 3600.0
+
+
+@dataclass
+class FakeReading:
+    mass: float
+    stable: bool = True
+
+
+class FakeBalance:
+    def __init__(self, clock: VirtualClock, tau: float = 3 * H) -> None:
+        self.clock = clock
+        self.tau = tau
+
+    async def weigh(self, timeout: float | None = None) -> FakeReading:  # noqa: ASYNC109
+        t = self.clock.monotonic()
+        return FakeReading(0.15 + 0.58 * (1 - math.exp(-t / self.tau)))
+
+
+class FakeLamp:
+    def __init__(self) -> None:
+        self.on = False
+        self.switched: list[bool] = []
+
+    async def switch_on(self) -> None:
+        self.on = True
+        self.switched.append(True)
+
+    async def switch_off(self) -> None:
+        self.on = False
+        self.switched.append(False)
+
+
+class FakeRadiometer:
+    def __init__(self, lamp: FakeLamp, clock: VirtualClock, warmup: float = 0.0) -> None:
+        self.lamp, self.clock, self.warmup = lamp, clock, warmup
+        self.on_since: float | None = None
+
+    async def irradiance(self) -> float:
+        if not self.lamp.on:
+            self.on_since = None
+            return 0.0
+        if self.on_since is None:
+            self.on_since = self.clock.monotonic()
+        return 15.0 if self.clock.monotonic() - self.on_since < self.warmup else 20.0
+
+
+class FakePrinter:
+    def __init__(self) -> None:
+        self.delivered: list[float] = []
+
+    async def deliver_job(self, exposure: float) -> JobDelivery:
+        self.delivered.append(exposure)
+        return JobDelivery("dome.pm3n", "ab" * 32, exposure, "photon-mono-2", 0.035, 0.035)
+
+
+class FakeStation:
+    def __init__(self, clock: VirtualClock, warmup: float = 0.0) -> None:
+        self.balance = FakeBalance(clock)
+        self.lamp = FakeLamp()
+        self.radiometer = FakeRadiometer(self.lamp, clock, warmup)
+        self.printer = FakePrinter()
+        self.safe_calls = 0
+
+    async def safe_state(self) -> None:
+        self.safe_calls += 1
+        await self.lamp.switch_off()
+
+
+def _lengths(request: MeasurementRequest) -> float:
+    return 0.33 if request.quantity == "thickness" else 20.0
+
+
+@pytest.fixture
+def db(tmp_path: Path) -> Database:
+    database = open_database(
+        load_settings(overrides={"database.url": f"sqlite:///{tmp_path / 'st.sqlite'}"}).settings
+    )
+    with database.write() as session:
+        create_samples(session, ACTOR, create_batch(session, ACTOR, "B"), ["S1"])
+    return database
+
+
+def _run(
+    db: Database, params: PMTParameters, warmup: float = 0.0
+) -> tuple[ProtocolRun, FakeStation]:
+    clock = VirtualClock()
+    station = FakeStation(clock, warmup)
+    operator = ScriptedOperator(measure_default=_lengths, answers={"scan/file": "film.stl"})
+    run = ProtocolRun.create(
+        PMT_PROTOCOL,
+        params,
+        db,
+        ACTOR,
+        1,
+        clock=clock,
+        devices=station,
+        operator=operator,
+        suspend_poll=5.0,
+    )
+    return run, station
+
+
+async def test_whole_protocol_step_sequence_and_records(db: Database) -> None:
+    run, station = _run(db, PMTParameters())
+    assert await run.execute() == "completed"
+    with db.read() as session:
+        events = session.scalars(
+            select(Event).where(Event.run_id == run.run_id).order_by(Event.id)
+        ).all()
+        measurements = session.scalars(select(Measurement).order_by(Measurement.id)).all()
+    started = [e.step for e in events if e.kind == "step.started"]
+    assert started == [
+        "measure_initial",
+        "swelling",
+        "measure_swollen",
+        "sandwich",
+        "exposure",
+        "measure_exposed",
+        "wash",
+        "measure_washed",
+        "drying",
+        "measure_dried",
+        "postcure",
+        "scan",
+    ]
+    assert [e.step for e in events if e.kind == "step.completed"] == started
+    exposure = [e for e in events if e.step == "exposure"]
+    assert [e.kind for e in exposure] == [
+        "step.started",
+        "job.delivered",
+        "operator.confirmed",
+        "step.irreversible",
+        "operator.confirmed",
+        "exposure.recorded",
+        "exposure.record",
+        "step.completed",
+    ]
+    record = exposure[-2].payload
+    assert record["planned"] == 85.0 and record["measured"] == 85.0
+    assert record["pixel_pitch_x"] == 0.035 and record["file_sha256"] == "ab" * 32
+    # Swelling: weighings every 30 min until constant after >= 12 h.
+    masses = [m for m in measurements if m.quantity == "mass"]
+    assert len(masses) >= 24 and all(m.step == 2 and m.instrument == "balance" for m in masses)
+    verdicts = [e.payload for e in events if e.kind == "mass_constancy"]
+    assert verdicts[-1]["state"] == "constant" and verdicts[-1]["elapsed_h"] >= 12
+    # Post-cure: 300 s at 20 mW/cm² → 6 J/cm², lamp off at the end.
+    (dose,) = [m for m in measurements if m.quantity == "dose"]
+    assert dose.value == pytest.approx(6.0) and dose.unit == "J/cm²"
+    assert station.lamp.on is False and station.lamp.switched[-3:] == [True, False, False]
+    lengths = [(m.step, m.region) for m in measurements if m.quantity == "length"]
+    assert lengths == [
+        (1, "irr"),
+        (1, "non"),
+        (2, "irr"),
+        (2, "non"),
+        (3, "irr"),
+        (4, "irr"),
+        (5, "irr"),
+        (5, "non"),
+        (6, "irr"),
+        (6, "non"),
+    ]
+    assert all(m.operator == "ada" and m.station == "bench-1" for m in measurements)
+
+
+async def test_postcure_is_suspended_while_the_lamp_warms_up(db: Database) -> None:
+    run, station = _run(db, PMTParameters(), warmup=30.0)
+    assert await run.execute() == "completed"
+    with db.read() as session:
+        kinds = [
+            e.kind
+            for e in session.scalars(
+                select(Event).where(Event.step == "postcure").order_by(Event.id)
+            )
+        ]
+        dose = session.scalars(
+            select(Measurement.value).where(Measurement.quantity == "dose")
+        ).one()
+    assert kinds.index("lamp.on") < kinds.index("run.suspended") < kinds.index("run.unsuspended")
+    assert dose > 6.0  # warm-up light counts toward the dose, not toward the 300 s
+    assert run.state.steps["postcure"].data["cured_s"] == 300
+
+
+def test_mass_constancy_rules() -> None:
+    rule = MassConstancy(epsilon=0.005, consecutive=2, min_time=12 * H, max_time=48 * H)
+    flat = [(t * H, 1.0) for t in range(0, 14)]
+    assert rule.evaluate(flat[:5], 0).state == "swelling"  # steady but too early
+    assert rule.evaluate(flat, 0).state == "constant"
+    rising = [(t * H, 1.0 + 0.01 * t) for t in range(0, 50)]
+    assert rule.evaluate(rising, 0).state == "overdue"
+    one_jump = [*flat[:-1], (13 * H, 1.02)]
+    assert rule.evaluate(one_jump, 0).state == "swelling"
+    with pytest.raises(ValueError, match="positive"):
+        rule.evaluate([(0, 0.0)], 0)
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "message"),
+    [
+        ({"exposure": 120.0}, "outside the paper's 80–90 s"),
+        ({"exposure": 60.0, "exposure_override_reason": "short"}, "at least 10 characters"),
+        ({"swelling_min": 20 * H, "swelling_max": 10 * H}, "shorter than swelling_min"),
+        ({"weigh_interval": 10.0}, "greater than or equal to 60"),
+        ({"irradiance_tolerance": 0.9}, "less than or equal to 0.5"),
+        ({"colour": "blue"}, "Extra inputs are not permitted"),
+    ],
+)
+def test_parameter_validation(kwargs: dict[str, object], message: str) -> None:
+    with pytest.raises(ValidationError, match=message):
+        PMTParameters(**kwargs)
+
+
+async def test_exposure_override_is_recorded(db: Database) -> None:
+    params = PMTParameters(exposure=100.0, exposure_override_reason="thicker film, batch 7")
+    run, station = _run(db, params)
+    assert await run.execute() == "completed"
+    assert station.printer.delivered == [100.0]
+    with db.read() as session:
+        override = session.scalars(select(Event).where(Event.kind == "exposure.override")).one()
+    assert override.payload == {"exposure": 100.0, "reason": "thicker film, batch 7"}
