@@ -13,7 +13,16 @@ import sys
 from collections.abc import Callable, Sequence
 
 from pmt_lab import __version__
-from pmt_lab.commands import batches, config_cmd, db_cmd, measurements, report, samples, status
+from pmt_lab.commands import (
+    batches,
+    config_cmd,
+    db_cmd,
+    measurements,
+    report,
+    runs,
+    samples,
+    status,
+)
 from pmt_lab.errors import PmtLabError
 
 logger = logging.getLogger(__name__)
@@ -21,7 +30,7 @@ logger = logging.getLogger(__name__)
 Handler = Callable[[argparse.Namespace], int]
 
 #: Command modules in the order their commands appear in ``--help``.
-COMMAND_MODULES = (status, config_cmd, db_cmd, batches, samples, measurements, report)
+COMMAND_MODULES = (status, config_cmd, db_cmd, batches, samples, measurements, report, runs)
 
 
 class _Parser(argparse.ArgumentParser):

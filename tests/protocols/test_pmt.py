@@ -244,3 +244,28 @@ async def test_exposure_override_is_recorded(db: Database) -> None:
     with db.read() as session:
         override = session.scalars(select(Event).where(Event.kind == "exposure.override")).one()
     assert override.payload == {"exposure": 100.0, "reason": "thicker film, batch 7"}
+
+
+async def test_runs_cli_lists_and_shows_a_finished_run(
+    db: Database, capsys: pytest.CaptureFixture[str]
+) -> None:
+    import json
+
+    from pmt_lab.cli import main
+
+    run, _ = _run(db, PMTParameters())
+    assert await run.execute() == "completed"
+    url = db.engine.url.render_as_string(hide_password=False)
+    assert main(["runs", "list", "--db", url, "--json"]) == 0
+    (listed,) = json.loads(capsys.readouterr().out)["runs"]
+    assert listed["status"] == "completed" and listed["sample"] == "S1"
+    assert main(["runs", "show", str(run.run_id), "--db", url, "--json"]) == 0
+    shown = json.loads(capsys.readouterr().out)
+    steps = {s["name"]: s for s in shown["steps"]}
+    assert steps["exposure"]["protocol_seconds"] == 85.0
+    assert steps["postcure"]["status"] == "done"
+    assert shown["events"][0]["kind"] == "run.started"
+    assert main(["runs", "show", "999", "--db", url]) == 2
+    assert "no run 999" in capsys.readouterr().err
+    assert main(["runs", "list", "--db", url, "--unfinished"]) == 0
+    assert capsys.readouterr().out.strip() == "no runs"
