@@ -269,3 +269,9 @@ async def test_runs_cli_lists_and_shows_a_finished_run(
     assert "no run 999" in capsys.readouterr().err
     assert main(["runs", "list", "--db", url, "--unfinished"]) == 0
     assert capsys.readouterr().out.strip() == "no runs"
+
+
+def test_every_parameter_is_documented() -> None:
+    doc = (Path(__file__).resolve().parents[2] / "docs" / "protocol.md").read_text()
+    for name in PMTParameters.model_fields:
+        assert f"| `{name}` |" in doc, name
