@@ -11,8 +11,9 @@ An operator may refuse (:class:`OperatorDeclined`), which the engine treats as a
 
 from __future__ import annotations
 
+import inspect
 import math
-from collections.abc import Callable, Mapping, Sequence
+from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -100,7 +101,7 @@ class Operator(Protocol):
 
 
 Answer = float | str | None
-Rule = Callable[[Request], Answer]
+Rule = Callable[[Request], Answer | Awaitable[None]]
 
 
 @dataclass
@@ -111,7 +112,8 @@ class ScriptedOperator:
     ----------
     answers
         Request key → answer (a value, an option, a text) or a callable computing it
-        from the request. Keys may end in ``*`` to match a prefix.
+        from the request; for confirmations, a callable is what the person does before
+        confirming (it may return an awaitable). Keys may end in ``*`` to match a prefix.
     measure_default
         Answers measurement requests that no entry matches; ``None`` declines them.
     choices_default
@@ -124,7 +126,7 @@ class ScriptedOperator:
     asked: list[Request] = field(default_factory=list)
     """Every request in the order it was asked."""
 
-    def _lookup(self, request: Request) -> tuple[bool, Answer]:
+    def _lookup(self, request: Request) -> tuple[bool, Answer | Awaitable[None]]:
         entry: Answer | Rule = None
         found = False
         if request.key in self.answers:
@@ -134,24 +136,36 @@ class ScriptedOperator:
                 if key.endswith("*") and request.key.startswith(key[:-1]):
                     entry, found = value, True
                     break
-        if found and callable(entry):
+        if callable(entry):
             return True, entry(request)
-        return found, entry  # type: ignore[return-value]
+        return found, entry
+
+    async def _act(self, request: Request) -> None:
+        # A script entry for a confirmation is what the person does before confirming
+        # (put the film on the pan, press Print); it may be a coroutine.
+        found, result = self._lookup(request)
+        if found and inspect.isawaitable(result):
+            await result
 
     async def confirm(self, request: Confirmation) -> None:
-        """Confirm at once."""
+        """Do what the script says for this key, then confirm."""
         self.asked.append(request)
+        await self._act(request)
 
     async def acknowledge(self, request: Warning_) -> None:
         """Acknowledge at once."""
         self.asked.append(request)
+        await self._act(request)
 
     async def measure(self, request: MeasurementRequest) -> float:
         """Answer from the script or ``measure_default``; values are range-checked."""
         self.asked.append(request)
         found, answer = self._lookup(request)
-        if found and answer is not None:
-            return request.check(float(answer))
+        if isinstance(answer, int | float | str):
+            try:
+                return request.check(float(answer))
+            except ValueError as exc:
+                raise OperatorDeclined(f"scripted answer for {request.key}: {exc}") from None
         if self.measure_default is None:
             raise OperatorDeclined(f"no scripted answer for {request.key}")
         return request.check(self.measure_default(request))

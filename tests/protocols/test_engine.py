@@ -433,3 +433,22 @@ async def test_real_clock_resume_counts_the_time_the_process_was_dead(db: Databa
     )
     assert 100 + 7200 <= resumed.clock.monotonic() < 100 + 7200 + 60
     resumed.recorder.close()
+
+
+async def test_scripted_confirmations_can_act_first() -> None:
+    from pmt_lab.protocols.operator import Confirmation
+
+    done: list[str] = []
+
+    async def place_film(request: object) -> None:
+        done.append("placed")
+
+    def note(request: object) -> None:
+        done.append("sync")
+
+    operator = ScriptedOperator(answers={"swelling/blot/*": place_film, "plain": note})
+    await operator.confirm(Confirmation("swelling/blot/3", "blot"))
+    await operator.confirm(Confirmation("plain", "x"))
+    await operator.confirm(Confirmation("other", "y"))
+    assert done == ["placed", "sync"]
+    assert operator.keys() == ["swelling/blot/3", "plain", "other"]
