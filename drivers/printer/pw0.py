@@ -1,0 +1,159 @@
+"""PW0 run-length coding of Anycubic layer images ("pw0Img"), vectorised.
+
+Pixels are taken row by row over ResX × ResY; each pixel's 4-bit code is ``value >> 4``.
+Codes 0x0 (black) and 0xF (white) are 2-byte runs ``(code << 4) | (count >> 8), count & 0xFF``
+with 1 ≤ count ≤ 4095; grey codes 0x1–0xE are 1-byte runs ``(code << 4) | count`` with
+count ≤ 15. Longer runs are split, full chunks first. A grey code ``c`` decodes to
+``(c << 4) | c``. The runs must cover exactly W × H pixels (research/hardware.md §1.3; the
+layout matches UVtools' EncodePW0/DecodePW0). No per-pixel Python loop anywhere.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from pmt_lab.drivers.errors import PrinterFileError
+
+BINARY_RUN_LIMIT = 0xFFF
+"""Longest black/white run in one 2-byte code, in pixels."""
+GREY_RUN_LIMIT = 0xF
+"""Longest grey run in one 1-byte code, in pixels."""
+
+
+def encode_pw0(image: ArrayLike) -> bytes:
+    """Encode a layer image.
+
+    Parameters
+    ----------
+    image : (h, w) uint8
+        Layer pixels, 0 = dark, 255 = exposed; rows are the printer's Y.
+
+    Returns
+    -------
+    rle : bytes
+        PW0 runs covering all ``h * w`` pixels.
+    """
+    pixels = np.asanyarray(image)
+    if pixels.dtype != np.uint8:
+        raise ValueError(f"image dtype = {pixels.dtype}: must be uint8")
+    codes = pixels.reshape(-1) >> 4
+    n = codes.size
+    if n == 0:
+        return b""
+    starts = np.flatnonzero(codes[1:] != codes[:-1]).astype(np.int32) + 1
+    starts = np.concatenate((np.zeros(1, dtype=np.int32), starts))
+    ends = np.append(starts[1:], np.int32(n)).astype(np.int32)
+    lengths = (ends - starts).astype(np.int32)
+    run_codes = codes[starts].astype(np.int32)
+    binary = (run_codes == 0) | (run_codes == 0xF)
+    if bool(binary.all()):
+        # Black/white layers (the station's case): every chunk is a 2-byte code.
+        pieces = (lengths + (BINARY_RUN_LIMIT - 1)) // BINARY_RUN_LIMIT
+        if int(pieces.max()) == 1:
+            chunk_code, chunk_len = run_codes, lengths
+        else:
+            chunk_code = np.repeat(run_codes, pieces)
+            chunk_len = np.full(chunk_code.size, BINARY_RUN_LIMIT, dtype=np.int32)
+            last = np.cumsum(pieces) - 1
+            chunk_len[last] = lengths - (pieces - 1) * BINARY_RUN_LIMIT
+        out = np.empty(2 * chunk_code.size, dtype=np.uint8)  # every byte is written below
+        out[0::2] = (chunk_code << 4) | (chunk_len >> 8)
+        out[1::2] = chunk_len & 0xFF
+        return out.tobytes()
+    limit = np.where(binary, BINARY_RUN_LIMIT, GREY_RUN_LIMIT).astype(np.int32)
+    pieces = (lengths + limit - 1) // limit
+    chunk_code = np.repeat(run_codes, pieces)
+    chunk_len = np.repeat(limit, pieces)
+    last = np.cumsum(pieces) - 1
+    chunk_len[last] = lengths - (pieces - 1) * limit
+    two = (chunk_code == 0) | (chunk_code == 0xF)
+    sizes = np.where(two, 2, 1)
+    offsets = np.cumsum(sizes) - sizes
+    out = np.zeros(int(sizes.sum()), dtype=np.uint8)
+    out[offsets[two]] = (chunk_code[two] << 4) | (chunk_len[two] >> 8)
+    out[offsets[two] + 1] = chunk_len[two] & 0xFF
+    out[offsets[~two]] = (chunk_code[~two] << 4) | chunk_len[~two]
+    return out.tobytes()
+
+
+def _run_heads(data: NDArray[np.uint8]) -> NDArray[np.int64]:
+    """Positions of the run headers, following the chain of 1- and 2-byte runs from 0."""
+    n = data.size
+    code = data >> 4
+    two = (code == 0) | (code == 0xF)
+    if n % 2 == 0 and bool(two[::2].all()):
+        # Every even byte opens a 2-byte run: the chain is exactly the even positions.
+        return np.arange(0, n, 2, dtype=np.int64)
+    # General case (grey runs): pointer doubling over "next header" links, O(n log n).
+    jump = np.arange(n + 2, dtype=np.int64)
+    jump[:n] = np.minimum(np.arange(n) + np.where(two, 2, 1), n + 1)
+    on = np.zeros(n + 2, dtype=bool)
+    on[0] = True
+    reach = 1
+    while reach < n + 2:
+        on[jump[on]] = True
+        jump = jump[jump]
+        reach *= 2
+    if on[n + 1]:
+        raise PrinterFileError("PW0 data ends inside a 2-byte run", "PW0")
+    return np.flatnonzero(on[:n]).astype(np.int64)
+
+
+def _runs(rle: bytes | bytearray | memoryview) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    data = np.frombuffer(rle, dtype=np.uint8)
+    if data.size == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    heads = _run_heads(data)
+    if heads.size and heads[-1] == data.size - 1 and (data[-1] >> 4) in (0, 0xF):
+        raise PrinterFileError("PW0 data ends inside a 2-byte run", "PW0")
+    head = data[heads].astype(np.int64)
+    code = head >> 4
+    two = (code == 0) | (code == 0xF)
+    second = data[np.minimum(heads + 1, data.size - 1)].astype(np.int64)
+    count = np.where(two, ((head & 0xF) << 8) | second, head & 0xF)
+    return code, count
+
+
+def _checked_runs(
+    rle: bytes | bytearray | memoryview, width: int, height: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    code, count = _runs(rle)
+    total = int(count.sum())
+    expected = width * height
+    if total != expected:
+        what = "ran off the end" if total > expected else "ended short"
+        raise PrinterFileError(
+            f"PW0 image {what}: runs cover {total} pixels, expected {width} × {height}", "PW0"
+        )
+    return code, count
+
+
+def count_pw0(rle: bytes | bytearray | memoryview, width: int, height: int) -> int:
+    """Check that ``rle`` covers exactly ``width × height`` pixels; return the number of
+    non-zero pixels (without allocating the image).
+
+    Raises
+    ------
+    PrinterFileError
+        Code ``PW0``: the runs end short, overrun the image, or end mid-run.
+    """
+    code, count = _checked_runs(rle, width, height)
+    return int(count[code != 0].sum())
+
+
+def decode_pw0(rle: bytes | bytearray | memoryview, width: int, height: int) -> NDArray[np.uint8]:
+    """Decode a layer image.
+
+    Returns
+    -------
+    image : (height, width) uint8
+
+    Raises
+    ------
+    PrinterFileError
+        Code ``PW0``: the runs do not cover exactly ``width × height`` pixels.
+    """
+    code, count = _checked_runs(rle, width, height)
+    value = np.where(code == 0xF, 0xFF, (code << 4) | code).astype(np.uint8)
+    return np.repeat(value, count).reshape(height, width)
