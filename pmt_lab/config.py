@@ -101,6 +101,9 @@ class DatabaseSection(_Section):
         return value
 
 
+SimFault = Literal["disconnect", "timeout", "garbage", "busy", "overload", "never-stable"]
+
+
 class DeviceSection(_Section):
     """One instrument: where to reach it, or ``sim`` for the built-in simulator."""
 
@@ -110,6 +113,36 @@ class DeviceSection(_Section):
 
     timeout: float = Field(default=2.0, gt=0.0, le=60.0)
     """Read timeout in s, above 0 and at most 60."""
+
+    sim_seed: int = Field(default=0, ge=0, le=2**32 - 1)
+    """Seed of the simulator's noise (url ``sim``, and ``pmt-lab sim``), 0 to 2³²−1."""
+
+    sim_speed: float = Field(default=1.0, gt=0.0, le=1e6)
+    """Simulator clock seconds per wall second in ``pmt-lab sim`` (60: a minute per
+    second), above 0 and at most 10⁶."""
+
+    sim_faults: list[SimFault] = Field(default_factory=list)
+    """Faults the simulator injects from the start: any of ``disconnect``, ``timeout``,
+    ``garbage``, ``busy``, ``overload``, ``never-stable``."""
+
+
+class BalanceSection(DeviceSection):
+    """Analytical balance speaking MT-SICS (Mettler Toledo), serial line settings."""
+
+    baudrate: Literal[1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200] = 9600
+    """Serial speed in baud; the balance's own setting (MT-SICS default 9600)."""
+
+    parity: Literal["N", "E", "O"] = "N"
+    """Serial parity: ``N`` none, ``E`` even, ``O`` odd (MT-SICS default none)."""
+
+    bytesize: Literal[7, 8] = 8
+    """Serial data bits, 7 or 8 (MT-SICS default 8)."""
+
+    stopbits: Literal[1, 2] = 1
+    """Serial stop bits, 1 or 2."""
+
+    stable_timeout: float = Field(default=30.0, gt=0.0, le=600.0)
+    """How long to wait in s for a stable weighing (``S``), above 0 and at most 600."""
 
 
 class CaliperSection(DeviceSection):
@@ -123,10 +156,27 @@ class PrinterSection(_Section):
     """The resin printer whose LCD exposes the bitmap."""
 
     profile: str = "photon-mono-2"
-    """Printer profile name: its resolution, pixel pitch, mirroring and file format."""
+    """Printer profile name: its resolution, pixel pitch, mirroring and file format
+    (``photon-mono-2``, ``photon-mono-x-6k``, ``photon-mono``, ``photon-mono-se``)."""
 
     usb_folder: Path | None = None
     """Mounted USB stick (or USB-gadget folder) the job is written to; empty: ask."""
+
+    sim_speed: float = Field(default=1.0, gt=0.0, le=1e6)
+    """Simulated printer's clock seconds per wall second (``pmt-lab sim printer``), above 0
+    and at most 10⁶."""
+
+    sim_faults: list[SimFault] = Field(default_factory=list)
+    """Faults the simulated printer injects from the start (``busy``, ``disconnect``)."""
+
+    @field_validator("profile")
+    @classmethod
+    def _known_profile(cls, value: str) -> str:
+        from pmt_lab.drivers.printer.profiles import PROFILES
+
+        if value not in PROFILES:
+            raise ValueError(f"unknown printer profile; allowed: {', '.join(sorted(PROFILES))}")
+        return value
 
 
 class LampSection(DeviceSection):
@@ -134,6 +184,23 @@ class LampSection(DeviceSection):
 
     irradiance: float = Field(default=20.0, gt=0.0, le=200.0)
     """Target irradiance at the film in mW/cm², above 0 and at most 200."""
+
+    current: float = Field(default=0.7, gt=0.0, le=10.0)
+    """LED drive current in A for the post-cure (set it with the radiometer so the film
+    sees ``irradiance``), above 0 and at most 10."""
+
+    max_current: float = Field(default=1.0, gt=0.0, le=10.0)
+    """Station limit on the LED current in A (the LED's rating), above 0 and at most 10."""
+
+
+class RadiometerSection(DeviceSection):
+    """Power meter (Thorlabs PM100 family) measuring the lamp at the film plane."""
+
+    sensor_area: float = Field(default=0.709, gt=0.0, le=100.0)
+    """Sensor aperture area in cm² (S120VC: Ø 9.5 mm → 0.709), above 0 and at most 100."""
+
+    wavelength: float = Field(default=405.0, ge=200.0, le=1100.0)
+    """Correction wavelength in nm (the lamp's), 200 to 1100."""
 
 
 class Settings(BaseSettings):
@@ -152,13 +219,13 @@ class Settings(BaseSettings):
     database: DatabaseSection = Field(default_factory=DatabaseSection)
     """Sample database."""
 
-    balance: DeviceSection = Field(default_factory=DeviceSection)
+    balance: BalanceSection = Field(default_factory=BalanceSection)
     """Analytical balance (Mettler Toledo MT-SICS)."""
 
     lamp: LampSection = Field(default_factory=LampSection)
     """Post-cure lamp (Thorlabs DC2200)."""
 
-    radiometer: DeviceSection = Field(default_factory=DeviceSection)
+    radiometer: RadiometerSection = Field(default_factory=RadiometerSection)
     """Power meter for the lamp's irradiance (Thorlabs PM100 family)."""
 
     printer: PrinterSection = Field(default_factory=PrinterSection)
@@ -405,5 +472,7 @@ def _toml_value(value: object) -> str:
         return "true" if value else "false"
     if isinstance(value, int | float):
         return repr(value)
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(item) for item in value) + "]"
     escaped = str(value).replace("\\", "\\\\").replace('"', '\\"')
     return f'"{escaped}"'
