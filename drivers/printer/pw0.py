@@ -77,14 +77,14 @@ def encode_pw0(image: ArrayLike) -> bytes:
     return out.tobytes()
 
 
-def _run_heads(data: NDArray[np.uint8]) -> NDArray[np.int64]:
-    """Positions of the run headers, following the chain of 1- and 2-byte runs from 0."""
+def _run_heads(data: NDArray[np.uint8]) -> NDArray[np.int64] | None:
+    """Positions of the run headers, following the chain of 1- and 2-byte runs from 0;
+    ``None`` when every run is a 2-byte run (the headers are then the even positions)."""
     n = data.size
     code = data >> 4
     two = (code == 0) | (code == 0xF)
     if n % 2 == 0 and bool(two[::2].all()):
-        # Every even byte opens a 2-byte run: the chain is exactly the even positions.
-        return np.arange(0, n, 2, dtype=np.int64)
+        return None
     # General case (grey runs): pointer doubling over "next header" links, O(n log n).
     jump = np.arange(n + 2, dtype=np.int64)
     jump[:n] = np.minimum(np.arange(n) + np.where(two, 2, 1), n + 1)
@@ -100,26 +100,28 @@ def _run_heads(data: NDArray[np.uint8]) -> NDArray[np.int64]:
     return np.flatnonzero(on[:n]).astype(np.int64)
 
 
-def _runs(rle: bytes | bytearray | memoryview) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+def _runs(rle: bytes | bytearray | memoryview) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
+    """Return the code and pixel count of every run."""
     data = np.frombuffer(rle, dtype=np.uint8)
     if data.size == 0:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+        return np.zeros(0, np.int32), np.zeros(0, np.int32)
     heads = _run_heads(data)
-    if heads.size and heads[-1] == data.size - 1 and (data[-1] >> 4) in (0, 0xF):
-        raise PrinterFileError("PW0 data ends inside a 2-byte run", "PW0")
-    head = data[heads].astype(np.int64)
+    if heads is None:
+        # Black/white only: even bytes are headers, odd bytes the low count bits.
+        head = data[0::2].astype(np.int32)
+        return head >> 4, ((head & 0xF) << 8) | data[1::2]
+    head = data[heads].astype(np.int32)
     code = head >> 4
     two = (code == 0) | (code == 0xF)
-    second = data[np.minimum(heads + 1, data.size - 1)].astype(np.int64)
-    count = np.where(two, ((head & 0xF) << 8) | second, head & 0xF)
-    return code, count
+    second = data[np.minimum(heads + 1, data.size - 1)].astype(np.int32)
+    return code, np.where(two, ((head & 0xF) << 8) | second, head & 0xF)
 
 
 def _checked_runs(
     rle: bytes | bytearray | memoryview, width: int, height: int
-) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
     code, count = _runs(rle)
-    total = int(count.sum())
+    total = int(count.sum(dtype=np.int64))
     expected = width * height
     if total != expected:
         what = "ran off the end" if total > expected else "ended short"
@@ -139,7 +141,7 @@ def count_pw0(rle: bytes | bytearray | memoryview, width: int, height: int) -> i
         Code ``PW0``: the runs end short, overrun the image, or end mid-run.
     """
     code, count = _checked_runs(rle, width, height)
-    return int(count[code != 0].sum())
+    return int(count[code != 0].sum(dtype=np.int64))
 
 
 def decode_pw0(rle: bytes | bytearray | memoryview, width: int, height: int) -> NDArray[np.uint8]:
