@@ -104,6 +104,14 @@ class ThorlabsDC2200:
         logger.info("[%s] %s S/N %s ready, output off", self.name, identity.model,
                     identity.serial_number)  # fmt: skip
 
+    async def reconnect(self) -> None:
+        """Reopen a lost connection and run :meth:`open` again."""
+        try:
+            await self.scpi.channel.transport.reconnect()
+        except TransportError as exc:
+            raise self.scpi._wrap(exc) from exc
+        await self.open()
+
     async def close(self) -> None:
         """Close the transport (call :meth:`safe_state` first; the context manager does)."""
         await self.scpi.channel.transport.close()

@@ -105,6 +105,14 @@ class ThorlabsPM100:
         logger.info("[%s] %s with sensor %s at %g nm", self.name, identity.model, self.sensor,
                     self.wavelength)  # fmt: skip
 
+    async def reconnect(self) -> None:
+        """Reopen a lost connection and run :meth:`open` again."""
+        try:
+            await self.scpi.channel.transport.reconnect()
+        except TransportError as exc:
+            raise self.scpi._wrap(exc) from exc
+        await self.open()
+
     async def close(self) -> None:
         """Close the transport."""
         await self.scpi.channel.transport.close()

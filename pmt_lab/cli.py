@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from pmt_lab import __version__
-from pmt_lab.commands import config_cmd, printer, sim, status
+from pmt_lab.commands import config_cmd, devices, printer, sim, status
 from pmt_lab.errors import PmtLabError
 
 logger = logging.getLogger(__name__)
@@ -21,7 +21,7 @@ logger = logging.getLogger(__name__)
 Handler = Callable[[argparse.Namespace], int]
 
 #: Command modules in the order their commands appear in ``--help``.
-COMMAND_MODULES = (status, config_cmd, sim, printer)
+COMMAND_MODULES = (status, config_cmd, devices, sim, printer)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -149,7 +149,8 @@ class CaliperSection(DeviceSection):
     """Caliper readout (Mitutoyo USB-ITN style); manual entry always remains possible."""
 
     url: str = "manual"
-    """``manual`` (typed entry only), ``sim``, or the readout's serial port."""
+    """``manual`` (typed entry only), ``sim``, ``usb-itn`` (the Mitutoyo USB-ITN cable
+    through pyusb), or the readout's virtual COM port."""
 
 
 class PrinterSection(_Section):

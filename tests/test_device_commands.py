@@ -69,6 +69,28 @@ def test_bad_input_exits_2(
     assert "pmt-lab:" in capsys.readouterr().err
 
 
+def test_devices_check_all_simulated(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["devices", "check", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["ok"] and [d["device"] for d in result["devices"]] == [
+        "balance",
+        "lamp",
+        "radiometer",
+        "caliper",
+        "printer",
+    ]
+
+
+def test_devices_check_reports_an_unreachable_balance(
+    monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    monkeypatch.setenv("PMT_LAB_BALANCE__URL", "socket://127.0.0.1:1")
+    monkeypatch.setenv("PMT_LAB_CALIPER__URL", "sim")
+    assert main(["devices", "check"]) == 1
+    out = capsys.readouterr().out
+    assert "FAIL balance" in out and "DISCONNECTED" in out and "ok   caliper" in out
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("listen", ["pty", "socket://127.0.0.1:0"])
 async def test_standalone_balance_simulator(listen: str) -> None:

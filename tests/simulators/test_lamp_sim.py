@@ -113,6 +113,8 @@ async def test_disconnect_is_typed_in_process(lamp_sim: Dc2200Simulator) -> None
         await driver.set_output(True)
     assert info.value.is_disconnected or info.value.is_timeout
     assert not lamp_sim.output_on
+    await driver.reconnect()  # open() again: identified and confirmed off
+    await driver.set_current(0.2)
     await driver.close()
 
 
