@@ -17,10 +17,13 @@ from pmt_lab.commands import (
     batches,
     config_cmd,
     db_cmd,
+    devices,
     measurements,
+    printer,
     report,
     runs,
     samples,
+    sim,
     status,
 )
 from pmt_lab.errors import PmtLabError
@@ -30,7 +33,19 @@ logger = logging.getLogger(__name__)
 Handler = Callable[[argparse.Namespace], int]
 
 #: Command modules in the order their commands appear in ``--help``.
-COMMAND_MODULES = (status, config_cmd, db_cmd, batches, samples, measurements, report, runs)
+COMMAND_MODULES = (
+    status,
+    config_cmd,
+    db_cmd,
+    batches,
+    samples,
+    measurements,
+    runs,
+    report,
+    devices,
+    sim,
+    printer,
+)
 
 
 class _Parser(argparse.ArgumentParser):
