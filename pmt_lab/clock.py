@@ -20,12 +20,14 @@ run past it. Nothing here touches a device, a file or a screen.
 from __future__ import annotations
 
 import asyncio
+import contextlib
 import datetime as dt
 import heapq
 import itertools
 import logging
 import time
 import weakref
+from collections.abc import AsyncIterator
 from typing import Protocol, runtime_checkable
 
 logger = logging.getLogger(__name__)
@@ -112,7 +114,15 @@ _SETTLE_TURNS = 3
 
 
 class VirtualClock:
-    """Discrete-event time: jumps to the next deadline once every user is waiting.
+    """Discrete-event time: jumps to the next deadline once every actor is waiting.
+
+    *Actors* are the tasks registered with :meth:`register` (the protocol run). Time
+    stands still while an actor is busy, and jumps to the earliest sleeper's deadline
+    once every actor is asleep on the clock or inside :meth:`waiting` (awaiting a device
+    whose simulator is itself asleep on the clock, say a balance settling). Tasks that
+    are not actors (simulators, a printer exposing in the background) sleep on the
+    clock but never hold it back. With no actors at all, time jumps whenever something
+    sleeps.
 
     Parameters
     ----------
@@ -153,11 +163,7 @@ class VirtualClock:
                 future.set_result(None)
 
     def register(self, task: asyncio.Task[object] | None = None) -> None:
-        """Count ``task`` (default: the current one) as a user before its first sleep.
-
-        A user the clock does not yet know about cannot hold time back; register tasks
-        that will sleep but first wait on something else.
-        """
+        """Make ``task`` (default: the current one) an actor: busy, it holds time back."""
         task = task or asyncio.current_task()
         if task is not None and task not in self._users:
             self._users.add(task)
@@ -173,7 +179,6 @@ class VirtualClock:
         task = asyncio.current_task()
         if task is None:
             raise RuntimeError("VirtualClock.sleep must be awaited inside a task")
-        self.register(task)
         loop = asyncio.get_running_loop()
         future: asyncio.Future[None] = loop.create_future()
         deadline = self._now + max(0.0, seconds)
@@ -186,6 +191,20 @@ class VirtualClock:
             self._asleep.discard(task)
             if not future.done():
                 future.cancel()  # cancelled sleeper: its deadline no longer holds time
+
+    @contextlib.asynccontextmanager
+    async def waiting(self) -> AsyncIterator[None]:
+        """Let the current actor's await (on a simulated device) not hold time back."""
+        task = asyncio.current_task()
+        if task is None or task not in self._users:
+            yield
+            return
+        self._asleep.add(task)
+        self._maybe_advance()
+        try:
+            yield
+        finally:
+            self._asleep.discard(task)
 
     def _everyone_asleep(self) -> bool:
         return bool(self._sleepers) and all(t in self._asleep for t in self._users)
@@ -218,3 +237,6 @@ class VirtualClock:
             if not future.done():
                 self._asleep.discard(task)  # awake from now on, even before it runs
                 future.set_result(None)
+        # Sleepers that are not actors may finish without sleeping again: look again once
+        # the woken tasks have run.
+        self._maybe_advance()

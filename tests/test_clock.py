@@ -104,3 +104,49 @@ async def test_scaled_clock_runs_faster() -> None:
     assert clock.monotonic() >= 0
     with pytest.raises(ValueError, match="must be > 0"):
         ScaledClock(speed=0)
+
+
+async def test_an_actor_waiting_on_a_settling_simulator_lets_time_run() -> None:
+    clock = VirtualClock()
+    request: asyncio.Queue[str] = asyncio.Queue()
+    reply: asyncio.Queue[float] = asyncio.Queue()
+
+    async def balance_simulator() -> None:  # not an actor: settles 4 s on the clock
+        await request.get()
+        await clock.sleep(4.0)
+        await reply.put(clock.monotonic())
+
+    async def protocol() -> float:
+        clock.register()
+        await clock.sleep(10.0)
+        await request.put("S")
+        async with clock.waiting():
+            stable_at = await reply.get()
+        await clock.sleep(1.0)
+        return stable_at
+
+    sim = asyncio.create_task(balance_simulator())
+    assert await asyncio.create_task(protocol()) == 14.0
+    assert clock.monotonic() == 15.0
+    await sim
+
+
+async def test_a_busy_actor_without_waiting_holds_a_simulator_back() -> None:
+    clock = VirtualClock()
+    woke: list[float] = []
+
+    async def simulator() -> None:
+        await clock.sleep(4.0)
+        woke.append(clock.monotonic())
+
+    async def protocol() -> None:
+        clock.register()
+        sim = asyncio.create_task(simulator())
+        for _ in range(50):  # busy (not on the clock) for many loop turns
+            await asyncio.sleep(0)
+        assert woke == [] and clock.monotonic() == 0.0
+        await clock.sleep(5.0)
+        await sim
+
+    await asyncio.create_task(protocol())
+    assert woke == [4.0] and clock.monotonic() == 5.0
