@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pmt_lab.reports.tables import table1, table2
-from pmt_lab.simulators.bench import CouponModel
+from pmt_lab.simulators.coupons import CouponModel
 
 
 def test_a_batch_of_specimens_reproduces_table_2() -> None:
