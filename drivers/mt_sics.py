@@ -17,6 +17,7 @@ device's own (``ES``, ``S +``, ``Z I``, ``Error 10``…) or ``TIMEOUT``/``DISCON
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import math
 from collections.abc import AsyncGenerator
@@ -235,6 +236,7 @@ class MettlerToledoBalance:
         self.commands: dict[str, int] | None = None
         """Commands the balance listed in ``I0`` (``None`` before :meth:`open`)."""
         self.info: BalanceInfo | None = None
+        self._interrupted = False
 
     # ---------------------------------------------------------------- connection
 
@@ -313,15 +315,38 @@ class MettlerToledoBalance:
         self._require(command.split(" ")[0])
         wait = self.timeout if timeout is None else timeout
         async with self.channel.lock:
+            if self._interrupted:
+                await self._cancel_pending()
             try:
                 await self.channel.send(command)
             except TransportError as exc:
                 raise wrap_transport_error(exc, BalanceError, self.name) from exc
-            replies = [await self._receive(wait)]
-            while replies[-1].status == "B":
-                replies.append(await self._receive(wait))
+            try:
+                replies = [await self._receive(wait)]
+                while replies[-1].status == "B":
+                    replies.append(await self._receive(wait))
+            except asyncio.CancelledError:
+                # The balance will still answer; that reply must not be taken for the next
+                # command's (MT-SICS: cancel with C where available, else drop the input).
+                self._interrupted = True
+                self.channel.mark_stale()
+                raise
         logger.debug("[%s] %s -> %s", self.name, command, [r.raw for r in replies])
         return replies
+
+    async def _cancel_pending(self) -> None:
+        """After an interrupted exchange: ``C`` (cancel all) when listed, then drop input."""
+        self._interrupted = False
+        if self.commands is not None and "C" in self.commands:
+            try:
+                await self.channel.send("C")
+                for _ in range(16):  # the old reply, then C B … C A
+                    reply = await self._receive(self.timeout)
+                    if reply.ident == "C" and reply.status == "A":
+                        break
+            except BalanceError as exc:
+                logger.warning("[%s] cancel after interruption failed: %s", self.name, exc)
+        self.channel.mark_stale()
 
     async def _single(self, command: str, ident: str, timeout: float | None = None) -> SicsReply:
         replies = await self.exchange(command, timeout)

@@ -122,6 +122,17 @@ async def test_reset_answers_i4() -> None:
     await run_script([(b"@\r\n", b'I4 A "B207696838"\r\n')], body)
 
 
+def test_both_balance_drivers_satisfy_the_balance_interface() -> None:
+    from pmt_lab.drivers.balance import Balance
+    from pmt_lab.drivers.sartorius import SartoriusBalance
+
+    drivers: list[Balance] = [
+        MettlerToledoBalance(ScriptedTransport([])),
+        SartoriusBalance(ScriptedTransport([])),
+    ]
+    assert len(drivers) == 2
+
+
 async def test_levels_i1() -> None:
     transport = ScriptedTransport([(b"I1\r\n", b'I1 A "01" "2.00" "2.20" "1.00" "1.50"\r\n')])
     balance = MettlerToledoBalance(transport)
@@ -289,3 +300,33 @@ async def test_fuzz_driver_with_random_reply_bytes(reply: bytes) -> None:
         await balance.weigh_immediately()
     except BalanceError:
         pass
+
+
+async def test_cancelled_weighing_is_cancelled_on_the_balance_before_the_next_command() -> None:
+    transport = ScriptedTransport(
+        [
+            (b"I0\r\n", b'I0 B 0 "S"\r\nI0 B 0 "SI"\r\nI0 B 1 "C"\r\nI0 B 0 "I2"\r\n'
+             b'I0 B 0 "I3"\r\nI0 A 0 "I4"\r\n'),
+            *IDENTIFY[1:],
+            (b"S\r\n", b""),  # the operator aborts while the balance is settling
+            (b"C\r\n", b"S I\r\nC B\r\nC A\r\n"),
+            (b"SI\r\n", b"S D 1.0 g\r\n"),
+        ]
+    )  # fmt: skip
+    balance = MettlerToledoBalance(transport, timeout=5.0, stable_timeout=5.0)
+    await balance.open()
+
+    async def never(terminator: bytes, timeout: float) -> bytes:  # noqa: ASYNC109
+        await asyncio.sleep(10)
+        return b""
+
+    original = transport.read_until
+    transport.read_until = never  # type: ignore[method-assign]
+    task = asyncio.create_task(balance.weigh())
+    await asyncio.sleep(0.01)
+    task.cancel()
+    with pytest.raises(asyncio.CancelledError):
+        await task
+    transport.read_until = original  # type: ignore[method-assign]
+    assert (await balance.weigh_immediately()).mass == 1.0
+    transport.assert_consumed()
