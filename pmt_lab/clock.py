@@ -9,6 +9,7 @@ always run on wall time. Nothing here touches a device, a file or a screen.
 from __future__ import annotations
 
 import asyncio
+import heapq
 import time
 from datetime import UTC, datetime, timedelta
 from typing import Protocol, runtime_checkable
@@ -82,23 +83,31 @@ class ScaledClock:
 
 
 class VirtualClock:
-    """A clock that only moves when someone sleeps on it or calls :meth:`advance`.
+    """A discrete-event clock: time only moves when every sleeper is waiting.
 
-    ``sleep(dt)`` jumps the time to the sleeper's deadline at once (time never goes
-    backwards), then yields to the event loop. This is exact for one sequential actor — a
-    protocol run, or a driver and a simulator taking turns — which is what dry runs and
-    tests are; concurrent sleepers each see their own deadline reached.
+    ``sleep(dt)`` registers a wake-up at ``now + dt``. Once the tasks that are ready to run
+    have had a few turns of the event loop (so that concurrent actors — a protocol, a
+    simulated printer, a balance settling — can all register their own sleeps), the time
+    jumps to the earliest deadline and the sleepers due then wake, in deadline order. A 12 h
+    swelling passes in milliseconds and concurrent sleepers still see a consistent order of
+    events. :meth:`advance` moves the time by hand (waking sleepers now due).
 
     Parameters
     ----------
     start
         The UTC datetime at virtual time 0 (default 2026-01-01T00:00Z, so runs are
         reproducible).
+    settle_turns
+        Event-loop turns granted to ready tasks before the time jumps.
     """
 
-    def __init__(self, start: datetime | None = None) -> None:
+    def __init__(self, start: datetime | None = None, settle_turns: int = 8) -> None:
         self._t = 0.0
         self._start = start if start is not None else datetime(2026, 1, 1, tzinfo=UTC)
+        self._settle_turns = settle_turns
+        self._waiters: list[tuple[float, int, asyncio.Future[None]]] = []
+        self._sequence = 0
+        self._advancing = False
 
     def monotonic(self) -> float:
         """Return the virtual time in s since construction."""
@@ -109,13 +118,45 @@ class VirtualClock:
         return self._start + timedelta(seconds=self._t)
 
     def advance(self, seconds: float) -> None:
-        """Move the time forward by ``seconds`` (>= 0)."""
+        """Move the time forward by ``seconds`` (>= 0) and wake the sleepers now due."""
         if seconds < 0:
             raise ValueError(f"seconds = {seconds!r}: the clock cannot go backwards")
         self._t += seconds
+        self._wake_due()
+
+    def _wake_due(self) -> None:
+        while self._waiters and self._waiters[0][0] <= self._t:
+            _, _, future = heapq.heappop(self._waiters)
+            if not future.done():
+                future.set_result(None)
+
+    def _step(self, turns_left: int) -> None:
+        loop = asyncio.get_running_loop()
+        if turns_left > 0:
+            loop.call_soon(self._step, turns_left - 1)
+            return
+        self._advancing = False
+        while self._waiters and self._waiters[0][2].done():  # cancelled sleepers
+            heapq.heappop(self._waiters)
+        if not self._waiters:
+            return
+        self._t = max(self._t, self._waiters[0][0])
+        self._wake_due()
+        if self._waiters:
+            self._schedule()
+
+    def _schedule(self) -> None:
+        if not self._advancing:
+            self._advancing = True
+            asyncio.get_running_loop().call_soon(self._step, self._settle_turns)
 
     async def sleep(self, seconds: float) -> None:
-        """Jump to ``now + seconds`` and yield once."""
-        if seconds > 0:
-            self._t += seconds
-        await asyncio.sleep(0)
+        """Wait until the virtual time reaches ``now + seconds`` (<= 0: just yield)."""
+        if seconds <= 0:
+            await asyncio.sleep(0)
+            return
+        future: asyncio.Future[None] = asyncio.get_running_loop().create_future()
+        self._sequence += 1
+        heapq.heappush(self._waiters, (self._t + seconds, self._sequence, future))
+        self._schedule()
+        await future

@@ -131,7 +131,9 @@ async def test_context_manager_leaves_the_lamp_off(lamp_sim: Dc2200Simulator) ->
 async def test_radiometer_sees_the_lamp(lamp_sim: Dc2200Simulator, clock: VirtualClock) -> None:
     meter_sim = Pm100Simulator(lamp_sim, seed=3)
     server = await serve_socket(meter_sim)
-    meter = ThorlabsPM100(SerialTransport(server.url, "radiometer"), sensor_area=0.709)
+    meter = ThorlabsPM100(
+        SerialTransport(server.url, "radiometer"), sensor_area=0.709, timeout=TIMEOUT
+    )
     lamp = ThorlabsDC2200(InProcessTransport(lamp_sim), timeout=TIMEOUT)
     try:
         await meter.open()
