@@ -11,6 +11,8 @@ switches the output off as the real controller does.
 
 from __future__ import annotations
 
+import numpy as np
+
 from pmt_lab.clock import Clock
 from pmt_lab.simulators.faults import Fault, FaultPlan
 from pmt_lab.simulators.physics import LedModel
@@ -56,6 +58,9 @@ class Dc2200Simulator(ScpiSimulator):
         """Accumulated on-time in s (drives aging)."""
         self.head_over_temperature = False
         self.interlock = False
+        # Slow ambient drift: three seeded sinusoids with 7–41 min periods.
+        self._drift_periods = np.array([420.0, 1130.0, 2460.0])
+        self._drift_phases = self.rng.uniform(0.0, 2.0 * np.pi, 3)
         reg = self.command
         reg("*IDN", True, self._idn)
         reg("*RST", False, self._rst)
@@ -89,13 +94,28 @@ class Dc2200Simulator(ScpiSimulator):
             self._switch(False)
 
     def irradiance(self) -> float:
-        """Mean irradiance at the film in mW/cm² now (no noise)."""
+        """Mean irradiance at the film in mW/cm² now: warm-up droop and aging, no drift or
+        flicker."""
         current = self.drive_current()
         if current <= 0:
             return 0.0
         on_for = self.clock.monotonic() - self._on_since
         hours = (self.on_seconds + on_for) / 3600.0
         return self.led.irradiance(current, on_for, hours)
+
+    def drift(self) -> float:
+        """Relative slow drift now (ambient temperature), within ±``led.drift``."""
+        t = self.clock.monotonic()
+        waves = np.sin(2.0 * np.pi * t / self._drift_periods + self._drift_phases)
+        return float(self.led.drift * waves.mean())
+
+    def irradiance_sample(self) -> float:
+        """Instantaneous irradiance in mW/cm²: mean × (1 + drift) with flicker (seeded)."""
+        mean = self.irradiance()
+        if mean == 0.0:
+            return 0.0
+        flicker = float(self.rng.normal(0.0, self.led.noise))
+        return mean * (1.0 + self.drift() + flicker)
 
     def _switch(self, on: bool) -> None:
         now = self.clock.monotonic()
@@ -235,8 +255,8 @@ class Pm100Simulator(ScpiSimulator):
         return "1" if self.auto_range else "0"
 
     def true_power(self) -> float:
-        """Power on the aperture in W (mW/cm² × cm² / 1000)."""
-        return self.lamp.irradiance() * self.sensor_area / 1000.0
+        """Power on the aperture in W now (mW/cm² × cm² / 1000), drift and flicker included."""
+        return self.lamp.irradiance_sample() * self.sensor_area / 1000.0
 
     async def _measure(self, args: list[str]) -> str:
         watts = self.true_power()

@@ -174,7 +174,9 @@ class LedModel:
     aging_per_hour
         Fractional loss per hour of on-time.
     noise
-        Relative standard deviation of the instantaneous output.
+        Relative standard deviation of the instantaneous output (flicker).
+    drift
+        Amplitude of the slow relative drift with ambient temperature (*assumed* 0.5 %).
     """
 
     irradiance_per_amp: float = 20.0 / 0.7
@@ -183,6 +185,7 @@ class LedModel:
     warmup_time: float = 60.0
     aging_per_hour: float = 1e-5
     noise: float = 0.002
+    drift: float = 0.005
 
     def irradiance(self, current: float, on_for: float, on_hours: float = 0.0) -> float:
         """Mean irradiance in mW/cm² at drive ``current`` A, ``on_for`` s after switch-on."""
