@@ -26,7 +26,7 @@ from pmt_lab.drivers.errors import (
     TransportTimeoutError,
     wrap_transport_error,
 )
-from pmt_lab.drivers.transport import CR, LineChannel, Transport, _WorkerTransport
+from pmt_lab.drivers.transport import CR, LineChannel, Transport, WorkerTransport
 
 logger = logging.getLogger(__name__)
 
@@ -179,7 +179,7 @@ class ManualCaliper:
         raise CaliperError(f"no valid length after {self.attempts} attempts", "ENTRY")
 
 
-class UsbItnTransport(_WorkerTransport):
+class UsbItnTransport(WorkerTransport):
     """The USB-ITN cable spoken to directly with pyusb vendor requests.
 
     Parameters

@@ -101,8 +101,9 @@ class ThorlabsDC2200:
         self.identity = identity
         await self.scpi.write("*CLS")
         await self.safe_state()
-        logger.info("[%s] %s S/N %s ready, output off", self.name, identity.model,
-                    identity.serial_number)  # fmt: skip
+        logger.info(
+            "[%s] %s S/N %s ready, output off", self.name, identity.model, identity.serial_number
+        )
 
     async def reconnect(self) -> None:
         """Reopen a lost connection and run :meth:`open` again."""

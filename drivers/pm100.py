@@ -86,8 +86,9 @@ class ThorlabsPM100:
             raise self.scpi._wrap(exc) from exc
         identity = await self.scpi.identify()
         if not identity.model.startswith(MODELS):
-            raise RadiometerError(f"{identity.model!r} is not a PM100-family meter",
-                                  "WRONG_DEVICE", self.name)  # fmt: skip
+            raise RadiometerError(
+                f"{identity.model!r} is not a PM100-family meter", "WRONG_DEVICE", self.name
+            )
         self.identity = identity
         await self.scpi.write("*CLS")
         self.sensor = (await self.scpi.query("SYST:SENS:IDN?")).split(",")[0].strip()
@@ -102,8 +103,13 @@ class ThorlabsPM100:
             )
         await self.scpi.write("SENS:POW:UNIT W")
         await self.scpi.write("SENS:POW:RANG:AUTO ON")
-        logger.info("[%s] %s with sensor %s at %g nm", self.name, identity.model, self.sensor,
-                    self.wavelength)  # fmt: skip
+        logger.info(
+            "[%s] %s with sensor %s at %g nm",
+            self.name,
+            identity.model,
+            self.sensor,
+            self.wavelength,
+        )
 
     async def reconnect(self) -> None:
         """Reopen a lost connection and run :meth:`open` again."""

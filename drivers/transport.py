@@ -25,6 +25,8 @@ from dataclasses import dataclass
 from types import TracebackType
 from typing import Any, Literal, Self, TypeVar
 
+import serial
+
 from pmt_lab.drivers.errors import (
     GARBLED,
     TransportDisconnectedError,
@@ -104,8 +106,9 @@ class Transport(ABC):
         await self.close()
 
 
-class _WorkerTransport(Transport):
-    """A transport whose blocking calls all run on one dedicated thread."""
+class WorkerTransport(Transport):
+    """Base of transports whose blocking calls all run on one dedicated thread (so calls to
+    one port never overlap and never block the event loop)."""
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
@@ -146,7 +149,7 @@ class _WorkerTransport(Transport):
 Parity = Literal["N", "E", "O", "M", "S"]
 
 
-class SerialTransport(_WorkerTransport):
+class SerialTransport(WorkerTransport):
     """A serial port, pty or ``socket://HOST:PORT`` through pyserial's ``serial_for_url``.
 
     Parameters
@@ -195,8 +198,6 @@ class SerialTransport(_WorkerTransport):
         return self._port is not None
 
     def _open_blocking(self) -> None:
-        import serial
-
         try:
             port = serial.serial_for_url(self.url, do_not_open=True, timeout=0, **self._settings)
             port.open()
@@ -237,8 +238,6 @@ class SerialTransport(_WorkerTransport):
         return self._port
 
     def _write_blocking(self, data: bytes) -> None:
-        import serial
-
         port = self._require_port()
         try:
             port.write(data)
@@ -254,8 +253,6 @@ class SerialTransport(_WorkerTransport):
         await self._run(self._write_blocking, data)
 
     def _read_until_blocking(self, terminator: bytes, timeout: float) -> bytes:
-        import serial
-
         deadline = time.monotonic() + timeout
         while True:
             found = self._take(terminator)
@@ -283,8 +280,6 @@ class SerialTransport(_WorkerTransport):
         return data
 
     def _discard_blocking(self) -> bytes:
-        import serial
-
         dropped = bytes(self._buffer)
         self._buffer.clear()
         port = self._port
@@ -306,7 +301,7 @@ class SerialTransport(_WorkerTransport):
         return dropped
 
 
-class VisaTransport(_WorkerTransport):
+class VisaTransport(WorkerTransport):
     """A VISA resource (USBTMC ``USB0::0x1313::0x80C8::SERIAL::INSTR``, or
     ``TCPIP::HOST::PORT::SOCKET``) through pyvisa, by default with pyvisa-py (``@py``).
 
@@ -611,7 +606,8 @@ class LineChannel:
     async def receive(self, timeout: float | None = None) -> str:
         """Read one message, waiting at most ``timeout`` s (default :attr:`timeout`)."""
         try:
-            raw = await self.transport.read_until(self.framing.terminator, timeout or self.timeout)
+            wait = self.timeout if timeout is None else timeout
+            raw = await self.transport.read_until(self.framing.terminator, wait)
         except TransportTimeoutError:
             self._stale = True
             raise

@@ -53,8 +53,8 @@ def run_calibration(args: argparse.Namespace) -> int:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise BadInputError(f"--out {out}: cannot create folder ({exc.strerror})") from None
-    sys.stderr.write(f"pmt-lab: rasterising on {profile.resolution_x} × "
-                     f"{profile.resolution_y} px\n")  # fmt: skip
+    size = f"{profile.resolution_x} × {profile.resolution_y}"
+    sys.stderr.write(f"pmt-lab: rasterising on {size} px\n")
     pattern = calibration_pattern(profile)
     stem = f"calibration-{profile.key}"
     fmt = "sl1" if args.format == "sl1" else None

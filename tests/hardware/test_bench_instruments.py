@@ -71,8 +71,8 @@ async def test_lamp_switches_and_reads_back() -> None:
 
 async def test_radiometer_reads_power() -> None:
     area = float(os.environ.get("PMT_HW_SENSOR_AREA", "0.709"))
-    meter = ThorlabsPM100(VisaTransport(_env("PMT_HW_RADIOMETER"), "radiometer"),
-                          sensor_area=area)  # fmt: skip
+    transport = VisaTransport(_env("PMT_HW_RADIOMETER"), "radiometer")
+    meter = ThorlabsPM100(transport, sensor_area=area)
     async with meter:
         assert meter.sensor
         reading = await meter.read()
