@@ -43,6 +43,8 @@ PREVIEW_SIZE = (224, 168)
 MACHINE_BACKGROUND = 6506241
 MAX_LAYERS = 100_000
 MAX_RESOLUTION = 16384
+MAX_PIXELS = 2**27
+"""Largest layer accepted, in pixels (a 16K panel, 15120 × 6230, is 94 M)."""
 
 
 @dataclass(frozen=True)
@@ -423,7 +425,9 @@ def _read(data: bytes, validate_layers: bool) -> PhotonFile:
     values = r.unpack("<10f3I2f4s4I", addresses["header"] + 16, "HEADER")
     floats = _finite(values[:10], "HEADER")
     res_x, res_y = int(values[11]), int(values[12])  # type: ignore[call-overload]
-    if not (0 < res_x <= MAX_RESOLUTION and 0 < res_y <= MAX_RESOLUTION):
+    if not (
+        0 < res_x <= MAX_RESOLUTION and 0 < res_y <= MAX_RESOLUTION and res_x * res_y <= MAX_PIXELS
+    ):
         raise PrinterFileError(f"resolution {res_x} × {res_y} out of range", "HEADER")
     per_layer = bool(values[16])
     print_time = int(values[17])  # type: ignore[call-overload]
@@ -477,6 +481,8 @@ def _read(data: bytes, validate_layers: bool) -> PhotonFile:
     if not 1 <= count <= MAX_LAYERS or length != 4 + 32 * count:
         raise PrinterFileError(f"{count} layers do not fit table length {length}", "LAYERDEF")
     layers = []
+    checked: dict[tuple[int, int], int] = {}
+    referenced = 0
     for i in range(count):
         rec = r.unpack("<II4fII", addresses["layerdef"] + 20 + 32 * i, "LAYERDEF")
         address, size = int(rec[0]), int(rec[1])  # type: ignore[call-overload]
@@ -488,8 +494,18 @@ def _read(data: bytes, validate_layers: bool) -> PhotonFile:
         if exposure < 0 or height < 0:
             raise PrinterFileError(f"layer {i} has a negative exposure or height", "LAYERDEF")
         layer = LayerRecord(address, size, lift_h, lift_s, exposure, height, int(rec[6]))  # type: ignore[call-overload]
+        referenced += size
+        if referenced > 4 * len(data):
+            # Layers may share data, but not thousands of times over: that is a file made to
+            # keep a reader busy, not a print job.
+            raise PrinterFileError(
+                "layer data is referenced far more often than it exists", "LAYERDEF"
+            )
         if validate_layers:
-            lit = count_pw0(data[address : address + size], res_x, res_y)
+            key = (address, size)
+            if key not in checked:
+                checked[key] = count_pw0(data[address : address + size], res_x, res_y)
+            lit = checked[key]
             if lit != layer.non_zero_pixels:
                 raise PrinterFileError(
                     f"layer {i}: {lit} lit pixels, LAYERDEF says {layer.non_zero_pixels}", "PW0"

@@ -28,6 +28,10 @@ from pmt_lab.drivers.printer.profiles import PrinterProfile
 
 MAX_ENTRY = 256 * 1024 * 1024
 """Largest uncompressed archive member accepted, in bytes (zip-bomb guard)."""
+MAX_PIXELS = 2**26
+"""Largest layer accepted, in pixels (below Pillow's decompression-bomb limit)."""
+MAX_TOTAL_PIXELS = 2**32
+"""Largest job accepted, in pixels over all layers."""
 
 
 @dataclass(frozen=True)
@@ -265,7 +269,13 @@ def _read_sl1(data: bytes) -> Sl1Job:
         count = int(_number(config, "numFast", "config.ini", int))
         width = int(_number(printer, "display_pixels_x", "prusaslicer.ini", int))
         height = int(_number(printer, "display_pixels_y", "prusaslicer.ini", int))
-        if not (0 < width <= 16384 and 0 < height <= 16384 and 0 < count <= 100_000):
+        if not (
+            0 < width <= 16384
+            and 0 < height <= 16384
+            and width * height <= MAX_PIXELS
+            and 0 < count <= 100_000
+            and count * width * height <= MAX_TOTAL_PIXELS
+        ):
             raise PrinterFileError(f"{count} layers of {width} × {height} px out of range", "SL1")
         layers = []
         for i in range(count):

@@ -203,3 +203,19 @@ def test_fuzz_random_bytes(data: bytes) -> None:
         read_photon(b"ANYCUBIC\0\0\0\0" + data)
     except PrinterFileError:
         pass
+
+
+def test_layers_sharing_data_thousands_of_times_are_refused() -> None:
+    """A file crafted to keep the reader busy (every layer pointing at the same data)."""
+    rng = np.random.default_rng(0)
+    image = np.where(rng.random(SMALL.shape) < 0.5, 255, 0).astype(np.uint8)
+    data = bytearray(write_photon(SMALL, [PhotonLayer(image, 1.0)]))
+    layerdef = struct.unpack_from("<I", data, 36)[0]
+    record = bytes(data[layerdef + 20 : layerdef + 52])
+    many = 50_000
+    table = b"LAYERDEF\0\0\0\0" + struct.pack("<II", 4 + 32 * many, many) + record * many
+    data[36:40] = struct.pack("<I", len(data))  # FileMark: LAYERDEF moved to the end
+    with pytest.raises(PrinterFileError) as info:
+        read_photon(bytes(data) + table)
+    assert info.value.code == "LAYERDEF"
+    assert "referenced" in info.value.detail
