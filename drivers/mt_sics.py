@@ -30,6 +30,9 @@ from pmt_lab.drivers.transport import CRLF, LineChannel, Transport
 
 logger = logging.getLogger(__name__)
 
+MAX_LINES = 1000
+"""Reply lines accepted for one command (``I0`` lists ~100); beyond, the line is garbage."""
+
 UNITS_TO_GRAM = {"g": 1.0, "mg": 1e-3, "kg": 1e3}
 """Units a weight reply may carry, with their factor to g; others are refused."""
 
@@ -324,6 +327,11 @@ class MettlerToledoBalance:
             try:
                 replies = [await self._receive(wait)]
                 while replies[-1].status == "B":
+                    if len(replies) >= MAX_LINES:
+                        self.channel.mark_stale()
+                        raise BalanceError(
+                            f"{command}: more than {MAX_LINES} reply lines", GARBLED, self.name
+                        )
                     replies.append(await self._receive(wait))
             except asyncio.CancelledError:
                 # The balance will still answer; that reply must not be taken for the next
@@ -478,9 +486,12 @@ class MettlerToledoBalance:
                         yield self._weight(await self._receive(self.timeout))
                 finally:
                     await self.channel.send("@")
-                    while True:
+                    for _ in range(MAX_LINES):  # readings still in flight, then I4 A
                         reply = await self._receive(self.timeout)
                         if reply.ident == "I4":
                             break
+                    else:
+                        self.channel.mark_stale()
+                        raise BalanceError("streaming did not stop after @", GARBLED, self.name)
             except TransportError as exc:
                 raise wrap_transport_error(exc, BalanceError, self.name) from exc

@@ -330,3 +330,12 @@ async def test_cancelled_weighing_is_cancelled_on_the_balance_before_the_next_co
     transport.read_until = original  # type: ignore[method-assign]
     assert (await balance.weigh_immediately()).mass == 1.0
     transport.assert_consumed()
+
+
+async def test_endless_multiline_reply_is_cut_off() -> None:
+    transport = ScriptedTransport([(b"I0\r\n", b'I0 B 0 "S"\r\n' * 1500)])
+    balance = MettlerToledoBalance(transport)
+    await transport.open()
+    with pytest.raises(BalanceError) as info:
+        await balance.supported_commands()
+    assert info.value.code == "GARBLED"

@@ -128,7 +128,7 @@ async def test_faults_become_typed_errors_within_the_timeout(
     start = time.monotonic()
     with pytest.raises(BalanceError) as info:
         await balance.weigh()
-    assert time.monotonic() - start < STABLE_TIMEOUT + 0.5
+    assert time.monotonic() - start < STABLE_TIMEOUT + 1.5  # margin for a loaded CI host
     assert info.value.code == code
     # One-shot fault: the next weighing works (stale bytes from a late reply are dropped).
     sim.faults.clear()

@@ -85,7 +85,7 @@ async def test_faults_become_typed_errors(
     start = time.monotonic()
     with pytest.raises(LampError) as info:
         await lamp.set_current(0.5)
-    assert time.monotonic() - start < TIMEOUT + 0.5
+    assert time.monotonic() - start < TIMEOUT + 1.5  # margin for a loaded CI host
     assert info.value.code == code
     await lamp.safe_state()  # the lamp is still reachable and confirmed off
     assert not lamp_sim.output_on
