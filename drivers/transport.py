@@ -421,11 +421,15 @@ class VisaTransport(WorkerTransport):
         logger.debug("[%s] < %r", self.name, data)
         return data
 
-    async def discard_input(self) -> bytes:
-        """Drop buffered input (USBTMC holds no stale bytes between messages)."""
+    def _discard_blocking(self) -> bytes:
         dropped = bytes(self._buffer)
         self._buffer.clear()
         return dropped
+
+    async def discard_input(self) -> bytes:
+        """Drop buffered input (USBTMC holds no stale bytes between messages); on the worker
+        thread, like every other access to the buffer."""
+        return await self._run(self._discard_blocking)
 
 
 class ScriptMismatch(AssertionError):
