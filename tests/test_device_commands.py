@@ -112,3 +112,18 @@ async def test_standalone_balance_simulator(listen: str) -> None:
     finally:
         process.terminate()
         await asyncio.wait_for(process.wait(), 10)
+
+
+def test_sim_lamp_and_printer_start_and_stop(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    argv = ["sim", "lamp", "--listen", "pty", "--radiometer-listen", "socket://127.0.0.1:0"]
+    assert main([*argv, "--fault", "busy", "--duration", "0.2"]) == 0
+    out = capsys.readouterr().out
+    assert "lamp simulator (DC2200 SCPI, LF) on /dev/pts/" in out and "faults busy" in out
+    assert "radiometer simulator (PM100 SCPI, LF) on socket://127.0.0.1:" in out
+    stick = tmp_path / "stick"
+    stick.mkdir()
+    argv = ["sim", "printer", "--usb-folder", str(stick), "--listen", "socket://127.0.0.1:0"]
+    assert main([*argv, "--speed", "100", "--duration", "0.2"]) == 0
+    assert f"watching {stick}" in capsys.readouterr().out
