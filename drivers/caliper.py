@@ -16,7 +16,8 @@ import math
 import re
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from types import TracebackType
+from typing import Any, Protocol, Self
 
 from pmt_lab.drivers.errors import (
     GARBLED,
@@ -116,6 +117,18 @@ class MitutoyoCaliper:
 
     async def safe_state(self) -> None:
         """Nothing to switch off."""
+
+    async def __aenter__(self) -> Self:
+        await self.open()
+        return self
+
+    async def __aexit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        await self.close()
 
     async def read(self) -> float:
         """Request one reading; return mm."""

@@ -148,3 +148,11 @@ async def test_usb_itn_missing_cable() -> None:
     with pytest.raises(CaliperError) as info:
         await caliper.open()
     assert info.value.is_disconnected
+
+
+async def test_caliper_context_manager() -> None:
+    transport = ScriptedTransport([(b"1\r", b"01A+00001.00\r")])
+    async with MitutoyoCaliper(transport) as caliper:
+        assert await caliper.read() == 1.0
+    assert not transport.is_open
+    transport.assert_consumed()

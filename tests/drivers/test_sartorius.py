@@ -73,3 +73,20 @@ def test_fuzz_sbi_parser(line: str) -> None:
         parse_sbi_reading(line)
     except BalanceError:
         pass
+
+
+async def test_stream_polls_print() -> None:
+    transport = ScriptedTransport(
+        [*OPEN, (b"\x1bP\r\n", b"+    1.0000 g  \r\n"), (b"\x1bP\r\n", b"+    1.0001 g  \r\n")]
+    )
+    balance = SartoriusBalance(transport, poll_interval=0.0)
+    await balance.open()
+    readings = []
+    stream = balance.stream()
+    async for reading in stream:
+        readings.append(reading.mass)
+        if len(readings) == 2:
+            break
+    await stream.aclose()
+    assert readings == pytest.approx([1.0, 1.0001])
+    transport.assert_consumed()

@@ -205,3 +205,28 @@ async def test_fuzz_lamp_with_random_reply_bytes(reply: bytes) -> None:
         await ThorlabsDC2200(transport, timeout=0.01).open()
     except LampError:
         pass
+
+
+async def test_error_queue_is_drained() -> None:
+    lamp, transport = await lamp_with(
+        [
+            (b"SYST:ERR?\n", b'-113,"Undefined header"\n'),
+            (b"SYST:ERR?\n", b'-224,"Illegal parameter value"\n'),
+            NO_ERROR,
+        ]
+    )
+    assert await lamp.errors() == [(-113, "Undefined header"), (-224, "Illegal parameter value")]
+    transport.assert_consumed()
+
+
+async def test_radiometer_power_and_implausible_values() -> None:
+    transport = ScriptedTransport(
+        [*PM_OPEN, *query("MEAS:POW?", "1.0E-03"), *query("MEAS:POW?", "5.0E+01")]
+    )
+    meter = ThorlabsPM100(transport, sensor_area=1.0)
+    await meter.open()
+    assert await meter.power() == pytest.approx(0.001)
+    with pytest.raises(RadiometerError) as info:
+        await meter.power()
+    assert info.value.code == "GARBLED"
+    transport.assert_consumed()
