@@ -71,13 +71,18 @@ def encode_pw0(image: ArrayLike) -> bytes:
     if bool(binary.all()):
         # Black/white layers (the station's case): every chunk is a 2-byte code.
         pieces = (lengths + (BINARY_RUN_LIMIT - 1)) // BINARY_RUN_LIMIT
-        if int(pieces.max()) == 1:
+        long = np.flatnonzero(pieces > 1)
+        if long.size == 0:
             chunk_code, chunk_len = run_codes, lengths
         else:
-            chunk_code = np.repeat(run_codes, pieces)
-            chunk_len = np.full(chunk_code.size, BINARY_RUN_LIMIT, dtype=np.int32)
-            last = np.cumsum(pieces) - 1
-            chunk_len[last] = lengths - (pieces - 1) * BINARY_RUN_LIMIT
+            # Few runs exceed 4095 px (full rows): insert their full chunks before the
+            # remainder instead of repeating every run.
+            extra = pieces[long] - 1
+            at = np.repeat(long, extra)
+            chunk_code = np.insert(run_codes, at, np.repeat(run_codes[long], extra))
+            remainder = lengths.copy()
+            remainder[long] -= extra * BINARY_RUN_LIMIT
+            chunk_len = np.insert(remainder, at, BINARY_RUN_LIMIT)
         out = np.empty(2 * chunk_code.size, dtype=np.uint8)  # every byte is written below
         out[0::2] = (chunk_code << 4) | (chunk_len >> 8)
         out[1::2] = chunk_len & 0xFF

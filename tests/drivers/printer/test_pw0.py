@@ -73,3 +73,45 @@ def test_fuzz_random_bytes_decode_or_raise_typed(rle: bytes, width: int, height:
     except PrinterFileError:
         return
     assert image.shape == (height, width)
+
+
+def reference_encode(image: np.ndarray) -> bytes:
+    """A plain per-pixel PW0 encoder, written from the format description (slow; tests only)."""
+    out = bytearray()
+    codes = [int(v) >> 4 for v in image.reshape(-1)]
+
+    def put(code: int, count: int) -> None:
+        while count > 0:
+            limit = 4095 if code in (0, 15) else 15
+            done = min(count, limit)
+            if code in (0, 15):
+                out.extend(((code << 4) | (done >> 8), done & 0xFF))
+            else:
+                out.append((code << 4) | done)
+            count -= done
+
+    current, count = codes[0], 0
+    for code in codes:
+        if code == current:
+            count += 1
+        else:
+            put(current, count)
+            current, count = code, 1
+    put(current, count)
+    return bytes(out)
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(
+        st.tuples(st.sampled_from([0, 255, 0x47, 0x90]), st.integers(1, 9000)),
+        min_size=1,
+        max_size=12,
+    )
+)
+def test_vectorised_encoder_matches_the_reference(runs: list[tuple[int, int]]) -> None:
+    """Long runs (> 4095 px) in any position, mixed with greys, encode byte for byte alike."""
+    flat = np.concatenate([np.full(count, value, dtype=np.uint8) for value, count in runs])
+    image = flat.reshape(1, -1)
+    assert encode_pw0(image) == reference_encode(image)
+    assert np.array_equal(decode_pw0(encode_pw0(image), flat.size, 1) >> 4, image >> 4)
