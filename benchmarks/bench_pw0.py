@@ -18,7 +18,7 @@ from pmt_lab.drivers.printer.profiles import get_profile
 from pmt_lab.drivers.printer.pw0 import decode_pw0, encode_pw0
 
 
-def _best(fn: Callable[[], object], repeat: int = 7) -> float:
+def _best(fn: Callable[[], object], repeat: int = 15) -> float:
     best = float("inf")
     for _ in range(repeat):
         start = time.perf_counter()
@@ -41,9 +41,9 @@ def main() -> list[tuple[str, float, str]]:
     job = write_photon(profile, [PhotonLayer(layer, 85.0)])
     return [
         ("runs in the 4096x2560 test layer", len(rle) / 2, "runs"),
-        ("PW0 encode 4096x2560 binary layer (best of 7)", _best(lambda: encode_pw0(layer)), "ms"),
+        ("PW0 encode 4096x2560 binary layer (best of 15)", _best(lambda: encode_pw0(layer)), "ms"),
         (
-            "PW0 decode 4096x2560 binary layer (best of 7)",
+            "PW0 decode 4096x2560 binary layer (best of 15)",
             _best(lambda: decode_pw0(rle, 4096, 2560)),
             "ms",
         ),
