@@ -339,6 +339,10 @@ class MettlerToledoBalance:
                 self._interrupted = True
                 self.channel.mark_stale()
                 raise
+            except BalanceError as exc:
+                if exc.is_timeout:  # a late reply may still come: same treatment
+                    self._interrupted = True
+                raise
         logger.debug("[%s] %s -> %s", self.name, command, [r.raw for r in replies])
         return replies
 

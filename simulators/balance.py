@@ -44,6 +44,7 @@ COMMANDS = {
     "TI": 1,
     "TA": 1,
     "TAC": 1,
+    "C": 1,
 }
 """Commands the simulated balance lists in ``I0``, with their MT-SICS level."""
 
@@ -279,6 +280,10 @@ class BalanceSimulator(LineDevice):
         elif command == "TAC":
             self.tare_mass = 0.0
             await self._send(conn, "TAC A")
+        elif command == "C":
+            # Streaming was already stopped on arrival; nothing else is ever pending here.
+            await self._send(conn, "C B")
+            await self._send(conn, "C A")
 
     async def _weigh(self, command: str, conn: Connection) -> None:
         status = self._over_under()

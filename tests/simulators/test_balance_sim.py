@@ -130,9 +130,12 @@ async def test_faults_become_typed_errors_within_the_timeout(
         await balance.weigh()
     assert time.monotonic() - start < STABLE_TIMEOUT + 1.5  # margin for a loaded CI host
     assert info.value.code == code
-    # One-shot fault: the next weighing works (stale bytes from a late reply are dropped).
+    # One-shot fault: the next weighing works (stale bytes from a late reply are dropped,
+    # and after a timeout the pending command is cancelled with C first).
     sim.faults.clear()
     assert (await balance.weigh()).mass == pytest.approx(1.0, abs=0.001)
+    if fault is Fault.TIMEOUT:
+        assert sim.commands_seen[-2:] == ["C", "S"]
 
 
 async def test_disconnect_over_socket_is_detected_and_reconnectable(
