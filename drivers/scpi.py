@@ -15,7 +15,13 @@ import math
 import re
 from dataclasses import dataclass
 
-from pmt_lab.drivers.errors import GARBLED, DeviceError, TransportError, wrap_transport_error
+from pmt_lab.drivers.errors import (
+    GARBLED,
+    DeviceError,
+    TransportError,
+    TransportTimeoutError,
+    wrap_transport_error,
+)
 from pmt_lab.drivers.transport import NEWLINE, LineChannel, Transport
 
 logger = logging.getLogger(__name__)
@@ -103,6 +109,27 @@ class ScpiDevice:
         self.name = name
         # One operation (a set command and its error check, or a query) at a time.
         self._operation = asyncio.Lock()
+        self._resync = False
+
+    def _desync(self) -> None:
+        """A reply timed out or was garbled: a late or partial reply may still arrive."""
+        self.channel.mark_stale()
+        self._resync = True
+
+    async def _ensure_synced(self) -> None:
+        """After a lost reply, query ``*IDN?`` and skip lines until its 4-field answer, so a
+        late reply to an earlier query is never taken for the next one's."""
+        if not self._resync:
+            return
+        try:
+            await self.channel.send("*IDN?")
+            for _ in range(8):
+                if (await self.channel.receive()).count(",") == 3:
+                    self._resync = False
+                    return
+        except TransportError as exc:
+            raise self._wrap(exc) from exc
+        raise self.error_type("cannot resynchronise with the instrument", GARBLED, self.name)
 
     def _wrap(self, exc: TransportError) -> DeviceError:
         return wrap_transport_error(exc, self.error_type, self.name)
@@ -113,8 +140,12 @@ class ScpiDevice:
             return await self._query(command)
 
     async def _query(self, command: str) -> str:
+        await self._ensure_synced()
         try:
             return await self.channel.query(command)
+        except TransportTimeoutError as exc:
+            self._desync()
+            raise self._wrap(exc) from exc
         except TransportError as exc:
             raise self._wrap(exc) from exc
 
@@ -124,7 +155,7 @@ class ScpiDevice:
         try:
             return parse_float(reply, self.error_type)
         except DeviceError as exc:
-            self.channel.mark_stale()
+            self._desync()
             raise self.error_type(exc.detail, exc.code, self.name) from None
 
     async def query_bool(self, command: str) -> bool:
@@ -133,12 +164,13 @@ class ScpiDevice:
         try:
             return parse_bool(reply, self.error_type)
         except DeviceError as exc:
-            self.channel.mark_stale()
+            self._desync()
             raise self.error_type(exc.detail, exc.code, self.name) from None
 
     async def write(self, command: str) -> None:
         """Send a set command and raise the first error it left in the queue."""
         async with self._operation:
+            await self._ensure_synced()
             try:
                 await self.channel.write(command)
             except TransportError as exc:
@@ -157,7 +189,7 @@ class ScpiDevice:
             try:
                 code, message = parse_error(reply, self.error_type)
             except DeviceError as exc:
-                self.channel.mark_stale()
+                self._desync()
                 raise self.error_type(exc.detail, exc.code, self.name) from None
             if code == 0:
                 break
@@ -182,5 +214,5 @@ class ScpiDevice:
         try:
             return parse_identity(reply, self.error_type)
         except DeviceError as exc:
-            self.channel.mark_stale()
+            self._desync()
             raise self.error_type(exc.detail, exc.code, self.name) from None

@@ -230,3 +230,18 @@ async def test_radiometer_power_and_implausible_values() -> None:
         await meter.power()
     assert info.value.code == "GARBLED"
     transport.assert_consumed()
+
+
+async def test_late_reply_after_a_timeout_is_skipped_by_resynchronising() -> None:
+    lamp, transport = await lamp_with(
+        [
+            (b"SENSE3:CURRENT:DATA?\n", b""),  # the reply comes too late…
+            (b"*IDN?\n", b"6.999E-01\nThorlabs,DC2200,M00123456,1.0.4\n"),  # …and is skipped
+            *query("OUTPUT1:STATE?", "0"),
+        ]
+    )
+    with pytest.raises(LampError) as info:
+        await lamp.measured_current()
+    assert info.value.is_timeout
+    assert await lamp.is_on() is False
+    transport.assert_consumed()
