@@ -16,7 +16,8 @@ import math
 import re
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from typing import Any, Protocol
+from types import TracebackType
+from typing import Any, Protocol, Self
 
 from pmt_lab.drivers.errors import (
     GARBLED,
@@ -26,7 +27,7 @@ from pmt_lab.drivers.errors import (
     TransportTimeoutError,
     wrap_transport_error,
 )
-from pmt_lab.drivers.transport import CR, LineChannel, Transport, _WorkerTransport
+from pmt_lab.drivers.transport import CR, LineChannel, Transport, WorkerTransport
 
 logger = logging.getLogger(__name__)
 
@@ -117,6 +118,18 @@ class MitutoyoCaliper:
     async def safe_state(self) -> None:
         """Nothing to switch off."""
 
+    async def __aenter__(self) -> Self:
+        await self.open()
+        return self
+
+    async def __aexit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        await self.close()
+
     async def read(self) -> float:
         """Request one reading; return mm."""
         try:
@@ -179,7 +192,7 @@ class ManualCaliper:
         raise CaliperError(f"no valid length after {self.attempts} attempts", "ENTRY")
 
 
-class UsbItnTransport(_WorkerTransport):
+class UsbItnTransport(WorkerTransport):
     """The USB-ITN cable spoken to directly with pyusb vendor requests.
 
     Parameters

@@ -17,6 +17,7 @@ device's own (``ES``, ``S +``, ``Z I``, ``Error 10``…) or ``TIMEOUT``/``DISCON
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import math
 from collections.abc import AsyncGenerator
@@ -28,6 +29,9 @@ from pmt_lab.drivers.errors import GARBLED, BalanceError, TransportError, wrap_t
 from pmt_lab.drivers.transport import CRLF, LineChannel, Transport
 
 logger = logging.getLogger(__name__)
+
+MAX_LINES = 1000
+"""Reply lines accepted for one command (``I0`` lists ~100); beyond, the line is garbage."""
 
 UNITS_TO_GRAM = {"g": 1.0, "mg": 1e-3, "kg": 1e3}
 """Units a weight reply may carry, with their factor to g; others are refused."""
@@ -235,6 +239,7 @@ class MettlerToledoBalance:
         self.commands: dict[str, int] | None = None
         """Commands the balance listed in ``I0`` (``None`` before :meth:`open`)."""
         self.info: BalanceInfo | None = None
+        self._interrupted = False
 
     # ---------------------------------------------------------------- connection
 
@@ -313,15 +318,47 @@ class MettlerToledoBalance:
         self._require(command.split(" ")[0])
         wait = self.timeout if timeout is None else timeout
         async with self.channel.lock:
+            if self._interrupted:
+                await self._cancel_pending()
             try:
                 await self.channel.send(command)
             except TransportError as exc:
                 raise wrap_transport_error(exc, BalanceError, self.name) from exc
-            replies = [await self._receive(wait)]
-            while replies[-1].status == "B":
-                replies.append(await self._receive(wait))
+            try:
+                replies = [await self._receive(wait)]
+                while replies[-1].status == "B":
+                    if len(replies) >= MAX_LINES:
+                        self.channel.mark_stale()
+                        raise BalanceError(
+                            f"{command}: more than {MAX_LINES} reply lines", GARBLED, self.name
+                        )
+                    replies.append(await self._receive(wait))
+            except asyncio.CancelledError:
+                # The balance will still answer; that reply must not be taken for the next
+                # command's (MT-SICS: cancel with C where available, else drop the input).
+                self._interrupted = True
+                self.channel.mark_stale()
+                raise
+            except BalanceError as exc:
+                if exc.is_timeout:  # a late reply may still come: same treatment
+                    self._interrupted = True
+                raise
         logger.debug("[%s] %s -> %s", self.name, command, [r.raw for r in replies])
         return replies
+
+    async def _cancel_pending(self) -> None:
+        """After an interrupted exchange: ``C`` (cancel all) when listed, then drop input."""
+        self._interrupted = False
+        if self.commands is not None and "C" in self.commands:
+            try:
+                await self.channel.send("C")
+                for _ in range(16):  # the old reply, then C B … C A
+                    reply = await self._receive(self.timeout)
+                    if reply.ident == "C" and reply.status == "A":
+                        break
+            except BalanceError as exc:
+                logger.warning("[%s] cancel after interruption failed: %s", self.name, exc)
+        self.channel.mark_stale()
 
     async def _single(self, command: str, ident: str, timeout: float | None = None) -> SicsReply:
         replies = await self.exchange(command, timeout)
@@ -453,9 +490,12 @@ class MettlerToledoBalance:
                         yield self._weight(await self._receive(self.timeout))
                 finally:
                     await self.channel.send("@")
-                    while True:
+                    for _ in range(MAX_LINES):  # readings still in flight, then I4 A
                         reply = await self._receive(self.timeout)
                         if reply.ident == "I4":
                             break
+                    else:
+                        self.channel.mark_stale()
+                        raise BalanceError("streaming did not stop after @", GARBLED, self.name)
             except TransportError as exc:
                 raise wrap_transport_error(exc, BalanceError, self.name) from exc

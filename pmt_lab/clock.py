@@ -131,10 +131,19 @@ class VirtualClock:
     wall_start
         UTC datetime that corresponds to ``start``; default 2026-01-01T00:00Z, so the
         records of a dry run are recognisable and reproducible.
+    settle_turns
+        Event-loop turns to wait, once everyone waits, before jumping.
     """
 
-    def __init__(self, start: float = 0.0, wall_start: dt.datetime | None = None) -> None:
+    def __init__(
+        self,
+        start: float = 0.0,
+        wall_start: dt.datetime | None = None,
+        *,
+        settle_turns: int = _SETTLE_TURNS,
+    ) -> None:
         self._now = float(start)
+        self._settle_turns = settle_turns
         self._wall_start = wall_start or dt.datetime(2026, 1, 1, tzinfo=dt.UTC)
         self._start = float(start)
         self._sleepers: list[tuple[float, int, asyncio.Future[None], asyncio.Task[object]]] = []
@@ -213,7 +222,7 @@ class VirtualClock:
         if self._advance_scheduled or not self._everyone_asleep():
             return
         self._advance_scheduled = True
-        asyncio.get_running_loop().call_soon(self._settle, _SETTLE_TURNS)
+        asyncio.get_running_loop().call_soon(self._settle, self._settle_turns)
 
     def _settle(self, turns_left: int) -> None:
         if not self._everyone_asleep():

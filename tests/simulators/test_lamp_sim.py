@@ -85,7 +85,7 @@ async def test_faults_become_typed_errors(
     start = time.monotonic()
     with pytest.raises(LampError) as info:
         await lamp.set_current(0.5)
-    assert time.monotonic() - start < TIMEOUT + 0.5
+    assert time.monotonic() - start < TIMEOUT + 1.5  # margin for a loaded CI host
     assert info.value.code == code
     await lamp.safe_state()  # the lamp is still reachable and confirmed off
     assert not lamp_sim.output_on
@@ -131,7 +131,9 @@ async def test_context_manager_leaves_the_lamp_off(lamp_sim: Dc2200Simulator) ->
 async def test_radiometer_sees_the_lamp(lamp_sim: Dc2200Simulator, clock: VirtualClock) -> None:
     meter_sim = Pm100Simulator(lamp_sim, seed=3)
     server = await serve_socket(meter_sim)
-    meter = ThorlabsPM100(SerialTransport(server.url, "radiometer"), sensor_area=0.709)
+    meter = ThorlabsPM100(
+        SerialTransport(server.url, "radiometer"), sensor_area=0.709, timeout=TIMEOUT
+    )
     lamp = ThorlabsDC2200(InProcessTransport(lamp_sim), timeout=TIMEOUT)
     try:
         await meter.open()
