@@ -16,7 +16,7 @@ $(STAMP): pyproject.toml
 	@touch $(STAMP)
 
 run: $(STAMP)
-	$(BIN)/pmt-lab status
+	$(BIN)/pmt-lab dry-run
 
 test: lint pytest
 

@@ -18,6 +18,7 @@ from pmt_lab.commands import (
     config_cmd,
     db_cmd,
     devices,
+    dryrun_cmd,
     measurements,
     printer,
     report,
@@ -34,6 +35,7 @@ Handler = Callable[[argparse.Namespace], int]
 
 #: Command modules in the order their commands appear in ``--help``.
 COMMAND_MODULES = (
+    dryrun_cmd,
     status,
     config_cmd,
     db_cmd,

@@ -129,8 +129,8 @@ class VirtualClock:
     start
         Protocol time to start at, in s (a resumed dry run continues its own time).
     wall_start
-        UTC datetime that corresponds to ``start``; default 2026-01-01T00:00Z, so the
-        records of a dry run are recognisable and reproducible.
+        UTC datetime of virtual time 0 (so a resumed run, starting later, keeps its wall
+        times in order); default 2026-01-01T00:00Z, reproducible.
     settle_turns
         Event-loop turns to wait, once everyone waits, before jumping.
     """
@@ -158,7 +158,12 @@ class VirtualClock:
 
     def now(self) -> dt.datetime:
         """Return the wall time matching :meth:`monotonic`."""
-        return self._wall_start + dt.timedelta(seconds=self._now - self._start)
+        return self._wall_start + dt.timedelta(seconds=self._now)
+
+    @property
+    def epoch(self) -> dt.datetime:
+        """The UTC datetime of virtual time 0."""
+        return self._wall_start
 
     def advance(self, seconds: float) -> None:
         """Move the time forward by ``seconds`` (>= 0), waking sleepers now due."""

@@ -92,6 +92,8 @@ class EngineEvent:
     kind: str
     step: str | None = None
     payload: dict[str, Any] = field(default_factory=dict)
+    protocol_time: float = 0.0
+    """Protocol time (s) when it happened."""
 
 
 Listener = Callable[[EngineEvent], None]
@@ -352,6 +354,8 @@ class ProtocolRun:
                 operator=actor.operator,
                 station=actor.station,
                 status="created",
+                started_at=kwargs["clock"].now(),
+                updated_at=kwargs["clock"].now(),
                 parameters=params.model_dump(mode="json"),
                 state=RunState().model_dump(mode="json"),
             )
@@ -393,7 +397,7 @@ class ProtocolRun:
         run_state = RunState.model_validate(state or {})
         if isinstance(clock, VirtualClock) and clock.monotonic() < run_state.protocol_time:
             # A dry run's time stands still while its process is dead.
-            kwargs["clock"] = VirtualClock(start=run_state.protocol_time, wall_start=clock.now())
+            kwargs["clock"] = VirtualClock(start=run_state.protocol_time, wall_start=clock.epoch)
         elif isinstance(clock, SystemClock):
             # On the bench, the time a dead process missed has passed all the same.
             missed = 0.0
@@ -418,7 +422,7 @@ class ProtocolRun:
 
     def emit(self, kind: str, step: str | None = None, **payload: Any) -> None:
         """Tell every listener; a failing listener is logged, never fatal."""
-        event = EngineEvent(kind, step, payload)
+        event = EngineEvent(kind, step, payload, self.clock.monotonic())
         for listener in list(self.listeners):
             try:
                 listener(event)
@@ -544,7 +548,7 @@ class ProtocolRun:
             logger.exception("run %s: safe state failed (%s)", self.run_id, why)
             self.emit("safe_state.failed", None, error=str(exc))
             raise
-        self.emit("safe_state", None, why=why)
+        await self.commit(events=[EventRecord("devices.safe", {"why": why})])
 
     async def _execute(self) -> str:
         resumed = self.status != "created"

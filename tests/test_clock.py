@@ -81,7 +81,7 @@ async def test_resumed_clock_continues_its_time() -> None:
     clock = VirtualClock(start=100.0)
     await clock.sleep(1)
     assert clock.monotonic() == 101.0
-    assert clock.now().isoformat() == "2026-01-01T00:00:01+00:00"
+    assert clock.now().isoformat() == "2026-01-01T00:01:41+00:00"  # epoch + 101 s
 
 
 async def test_real_clock_has_the_same_api() -> None:

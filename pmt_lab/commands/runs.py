@@ -14,14 +14,16 @@ from pmt_lab.errors import BadInputError
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Add ``runs list`` and ``runs show``."""
-    parser = subparsers.add_parser("runs", help="protocol runs: list, show")
+    """Add ``runs list``, ``runs show`` and ``runs resume``."""
+    parser = subparsers.add_parser("runs", help="protocol runs: list, show, resume")
     sub = parser.add_subparsers(dest="runs_command", metavar="ACTION", required=True)
     listing = sub.add_parser("list", help="list runs, newest first")
     listing.add_argument("--unfinished", action="store_true", help="only runs not finished")
     show = sub.add_parser("show", help="a run's steps, state and events")
     show.add_argument("run_id", type=int, metavar="ID")
-    for p, handler in ((listing, run_list), (show, run_show)):
+    resume = sub.add_parser("resume", help="resume an unfinished run where it stopped")
+    resume.add_argument("run_id", type=int, metavar="ID")
+    for p, handler in ((listing, run_list), (show, run_show), (resume, run_resume)):
         add_db_option(p)
         add_json_option(p)
         p.set_defaults(handler=handler)
@@ -113,3 +115,37 @@ def run_show(args: argparse.Namespace) -> int:
         print(f"  {s['name']:<18} {s['status']:<12} {secs}")
     print(f"  {len(payload['events'])} events")
     return 0
+
+
+def run_resume(args: argparse.Namespace) -> int:
+    """Resume a run; dry runs on a rebuilt simulated bench, bench runs in the TUI."""
+    import asyncio
+
+    from pmt_lab.commands.common import load_from_args
+    from pmt_lab.commands.dryrun_cmd import ProgressPrinter, report
+    from pmt_lab.dryrun import resume_config, run_dry
+
+    db, actor = open_db_from_args(args)
+    try:
+        with db.read() as session:
+            run = session.get(Run, args.run_id)
+            if run is None:
+                raise BadInputError(f"no run {args.run_id}; see `pmt-lab runs list`")
+            status = run.status
+        if status in ("completed", "aborted", "scrapped"):
+            raise BadInputError(f"run {args.run_id} is {status}; there is nothing to resume")
+        config = resume_config(db, args.run_id)
+        result = asyncio.run(
+            run_dry(
+                db,
+                load_from_args(args).settings,
+                actor,
+                config=config,
+                resume_run=args.run_id,
+                listener=ProgressPrinter(),
+            )
+        )
+    finally:
+        db.dispose()
+    report(result, args.json)
+    return 0 if result.status == "completed" else 1

@@ -140,6 +140,7 @@ async def test_exact_event_sequence(db: Database) -> None:
     run = _new_run(db, operator, devices, weighings=2)
     assert await run.execute() == "completed"
     assert _events(db, run.run_id) == [
+        (None, "devices.safe"),
         (None, "run.started"),
         ("weigh", "step.started"),
         ("weigh", "reading"),
@@ -151,6 +152,7 @@ async def test_exact_event_sequence(db: Database) -> None:
         ("cure", "step.started"),
         ("cure", "step.irreversible"),
         ("cure", "step.completed"),
+        (None, "devices.safe"),
         (None, "run.completed"),
     ]
     assert _masses(db) == [4.0, 5.0]
@@ -195,7 +197,14 @@ async def test_crash_anywhere_then_resume_loses_and_duplicates_nothing(db: Datab
     assert _masses(db) == [1.0, 2.0, 3.0]
     kinds = [k for _, k in _events(db, first.run_id)]
     assert kinds.count("reading") == 3 and kinds.count("step.completed") == 3
-    assert kinds[:4] == ["run.started", "step.started", "reading", "run.resumed"]
+    assert kinds[:6] == [
+        "devices.safe",
+        "run.started",
+        "step.started",
+        "reading",
+        "devices.safe",
+        "run.resumed",
+    ]
     assert "step.resumed" in kinds
 
 
@@ -383,11 +392,13 @@ async def test_suspender_holds_the_countdown(db: Database) -> None:
     assert run.clock.monotonic() == 90
     kinds = [k for _, k in _events(db, run.run_id)]
     assert kinds == [
+        "devices.safe",
         "run.started",
         "step.started",
         "run.suspended",
         "run.unsuspended",
         "step.completed",
+        "devices.safe",
         "run.completed",
     ]
 

@@ -264,7 +264,7 @@ async def test_runs_cli_lists_and_shows_a_finished_run(
     steps = {s["name"]: s for s in shown["steps"]}
     assert steps["exposure"]["protocol_seconds"] == 85.0
     assert steps["postcure"]["status"] == "done"
-    assert shown["events"][0]["kind"] == "run.started"
+    assert [e["kind"] for e in shown["events"][:2]] == ["devices.safe", "run.started"]
     assert main(["runs", "show", "999", "--db", url]) == 2
     assert "no run 999" in capsys.readouterr().err
     assert main(["runs", "list", "--db", url, "--unfinished"]) == 0

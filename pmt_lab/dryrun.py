@@ -1,0 +1,338 @@
+"""The simulated dry run: the whole PMT protocol on simulated devices and a virtual clock.
+
+A scripted technician answers every prompt: caliper readings come from a seeded coupon
+model around the paper's Table 1; putting the film on the balance places a swelling film
+(mass following the diffusion model) on the simulated pan; pressing Print on the
+touchscreen makes the printer simulator read and expose the job the station delivered.
+Everything goes into the database like a bench run. A killed dry run resumes with
+``pmt-lab runs resume ID``: the technician, film and seeds are rebuilt from the run's
+records, and virtual time continues from the last checkpoint.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import datetime as dt
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from sqlalchemy import select
+
+from pmt_lab.clock import VirtualClock
+from pmt_lab.config import Settings
+from pmt_lab.db import Database
+from pmt_lab.db.models import Event, Measurement, Run, Sample
+from pmt_lab.db.repository import Actor, create_batch, create_samples, find_batch, record_event
+from pmt_lab.drivers.printer.calibration import calibration_pattern
+from pmt_lab.drivers.printer.profiles import get_profile
+from pmt_lab.errors import BadInputError
+from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
+from pmt_lab.protocols.operator import MeasurementRequest, Request, ScriptedOperator
+from pmt_lab.protocols.pmt import PMT_PROTOCOL, PROTOCOLS, MeasureStep, PMTParameters
+from pmt_lab.station import Station, simulated_station
+
+logger = logging.getLogger(__name__)
+
+DRY_RUN_BATCH = "DRY-RUN"
+DRY_RUN_STATION_SUFFIX = " (dry run)"
+CONFIG_EVENT = "dryrun.configured"
+
+
+@dataclass
+class DryRunConfig:
+    """What a dry run was started with; recorded so that a resume rebuilds the same bench."""
+
+    seed: int = 0
+    target: str = "calibration-pattern"
+    perimeter: str = "none"
+    usb_folder: str = ""
+
+    def as_dict(self) -> dict[str, Any]:
+        """JSON-ready form."""
+        return dict(self.__dict__)
+
+
+def _table1_steps() -> dict[str, int]:
+    steps = PMT_PROTOCOL.steps(PMTParameters())
+    return {s.name: s.table1_step for s in steps if isinstance(s, MeasureStep)}
+
+
+@dataclass
+class ScriptedTechnician:
+    """The dry run's person at the bench, acting on the simulators."""
+
+    station: Station
+    seed: int
+    immersed_at: float | None = None
+    exposures: list[Any] = field(default_factory=list)
+    _printing: asyncio.Task[Any] | None = None
+
+    def __post_init__(self) -> None:
+        from pmt_lab.simulators.coupons import CouponModel
+
+        self.coupon = CouponModel(self.seed)
+        self.table1 = _table1_steps()
+
+    def _film(self) -> Any:
+        from pmt_lab.simulators.physics import SwellingFilm
+
+        assert self.immersed_at is not None
+        return SwellingFilm(thickness=self.coupon.thickness, immersed_at=self.immersed_at)
+
+    def _bench(self) -> Any:
+        assert self.station.bench is not None, "the scripted technician needs a simulated bench"
+        return self.station.bench
+
+    def measure(self, request: MeasurementRequest) -> float:
+        """Read the caliper on the coupon model."""
+        _, step_name, quantity, region = request.key.split("/")
+        return self.coupon.read(self.table1[step_name], quantity, region)
+
+    def immerse(self, request: Request) -> None:
+        """Put the film into the monomer."""
+        self.immersed_at = self.station.clock.monotonic()
+
+    def place_film(self, request: Request) -> None:
+        """Blot the film and put it on the balance pan."""
+        self._bench().balance_sim.place_film(self._film())
+
+    def take_film(self, request: Request) -> None:
+        """Take the film off the pan (back into the monomer)."""
+        self._bench().balance_sim.remove()
+
+    def press_print(self, request: Request) -> None:
+        """Select the newest job on the stick and tap Print."""
+        printer = self._bench().printer_sim
+        assert printer is not None
+        files = sorted(printer.files(), key=lambda n: (printer.folder / n).stat().st_mtime)
+        if not files:
+            raise BadInputError("no job on the simulated USB stick")
+        self._printing = asyncio.get_running_loop().create_task(printer.press_print(files[-1]))
+
+    async def wait_for_dark(self, request: Request) -> None:
+        """Wait until the LCD is dark again."""
+        if self._printing is not None:
+            self.exposures.append(await self._printing)
+            self._printing = None
+
+    def operator(self) -> ScriptedOperator:
+        """The scripted operator acting as this technician."""
+        return ScriptedOperator(
+            answers={
+                "swelling/immerse": self.immerse,
+                "swelling/blot/*": self.place_film,
+                "swelling/return/*": self.take_film,
+                "exposure/start": self.press_print,
+                "exposure/end": self.wait_for_dark,
+                "fault/*": "retry",
+                "interrupted/*": "repeat",
+                "repeat/*": "dry run resumed after the process was killed",
+            },
+            measure_default=self.measure,
+        )
+
+
+def exposure_bitmap(settings: Settings, target: str) -> tuple[NDArray[np.bool_], str]:
+    """Return the bitmap the dry run exposes and what it is.
+
+    Until the design module is part of the station, the printer's calibration pattern is
+    exposed and the result says so.
+    """
+    if target != "calibration-pattern":
+        raise BadInputError(
+            f"--target {target}: the design module is not part of this station yet; the dry "
+            "run exposes the printer's calibration pattern (omit --target)"
+        )
+    profile = get_profile(settings.printer.profile)
+    return calibration_pattern(profile).design, "printer calibration pattern"
+
+
+@dataclass
+class DryRunResult:
+    """What ``pmt-lab dry-run`` reports."""
+
+    run_id: int
+    sample_id: int
+    sample_label: str
+    status: str
+    steps: list[dict[str, Any]]
+    measurements: int
+    wall_seconds: float
+    protocol_seconds: float
+    exposure: dict[str, Any] | None
+    table1_row: dict[str, dict[str, float]]
+    bitmap: str
+
+    def as_json(self) -> dict[str, Any]:
+        """The CLI contract's object."""
+        return {
+            "run_id": self.run_id,
+            "sample_id": self.sample_id,
+            "sample": self.sample_label,
+            "status": self.status,
+            "steps": self.steps,
+            "measurements": self.measurements,
+            "evaluation": None,
+            "wall_seconds": round(self.wall_seconds, 3),
+            "protocol_seconds": round(self.protocol_seconds, 3),
+            "exposure": self.exposure,
+            "table1": self.table1_row,
+            "bitmap": self.bitmap,
+        }
+
+
+def _new_sample(db: Database, actor: Actor) -> tuple[int, str]:
+    with db.write() as session:
+        batch = find_batch(session, DRY_RUN_BATCH) or create_batch(
+            session, actor, DRY_RUN_BATCH, notes="samples of simulated dry runs"
+        )
+        count = len(session.scalars(select(Sample.id).where(Sample.batch_id == batch.id)).all())
+        stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%d-%H%M%S")
+        (sample,) = create_samples(session, actor, batch, [f"DRY-{stamp}-{count + 1:03d}"])
+        return sample.id, sample.label
+
+
+def _config_of(db: Database, run_id: int) -> DryRunConfig:
+    with db.read() as session:
+        event = session.scalars(
+            select(Event).where(Event.run_id == run_id, Event.kind == CONFIG_EVENT)
+        ).first()
+    if event is None:
+        raise BadInputError(f"run {run_id} is not a dry run; resume it at its station")
+    return DryRunConfig(**event.payload)
+
+
+async def run_dry(
+    db: Database,
+    settings: Settings,
+    actor: Actor,
+    *,
+    config: DryRunConfig,
+    resume_run: int | None = None,
+    listener: Callable[[EngineEvent], None] | None = None,
+    params: PMTParameters | None = None,
+) -> DryRunResult:
+    """Run (or resume) a dry run to its end and summarise it."""
+    start = time.perf_counter()
+    bitmap, what = exposure_bitmap(settings, config.target)
+    if resume_run is None:
+        clock = VirtualClock(wall_start=dt.datetime.now(dt.UTC))
+    else:
+        clock = _resumed_clock(db, resume_run)
+    usb = Path(config.usb_folder) if config.usb_folder else None
+    settings = _seeded(settings, config.seed)
+    async with simulated_station(settings, clock, usb_folder=usb, bitmap=bitmap) as station:
+        if resume_run is None:
+            sample_id, _ = _new_sample(db, actor)
+            run = ProtocolRun.create(
+                PMT_PROTOCOL,
+                params or PMTParameters(scan=False),
+                db,
+                actor,
+                sample_id,
+                clock=clock,
+                devices=station,
+                operator=ScriptedOperator(),
+            )
+            config.usb_folder = str(station.printer.usb_folder)
+            with db.write() as session:
+                record_event(
+                    session,
+                    actor,
+                    CONFIG_EVENT,
+                    config.as_dict(),
+                    run_id=run.run_id,
+                    sample_id=sample_id,
+                )
+        else:
+            run = ProtocolRun.open(
+                PROTOCOLS,
+                resume_run,
+                db,
+                actor,
+                clock=clock,
+                devices=station,
+                operator=ScriptedOperator(),
+            )
+        technician = ScriptedTechnician(station, config.seed)
+        swelling = run.state.steps.get("swelling")
+        if swelling is not None and "immersed_at" in swelling.data:
+            technician.immersed_at = float(swelling.data["immersed_at"])
+        run.operator = technician.operator()
+        if listener is not None:
+            run.listeners.append(listener)
+        status = await run.execute()
+    return summarise(db, run.run_id, status, time.perf_counter() - start, what)
+
+
+def _seeded(settings: Settings, seed: int) -> Settings:
+    """The settings with every simulator seeded from the dry run's seed."""
+    update: dict[str, Any] = {}
+    for offset, name in enumerate(("balance", "lamp", "radiometer", "caliper")):
+        section = getattr(settings, name)
+        update[name] = section.model_copy(update={"sim_seed": seed * 10 + offset})
+    return settings.model_copy(update=update)
+
+
+def _resumed_clock(db: Database, run_id: int) -> VirtualClock:
+    """The virtual clock of a dry run, at its last checkpoint (a resume continues it)."""
+    with db.read() as session:
+        run = session.get(Run, run_id)
+        if run is None:
+            raise BadInputError(f"no run {run_id}; see `pmt-lab runs list`")
+        start = float((run.state or {}).get("protocol_time", 0.0))
+        return VirtualClock(start=start, wall_start=run.started_at)
+
+
+def summarise(db: Database, run_id: int, status: str, wall: float, bitmap: str) -> DryRunResult:
+    """Collect the run's steps, readings and exposure record from the database."""
+    with db.read() as session:
+        run = session.get(Run, run_id)
+        assert run is not None
+        sample = session.get(Sample, run.sample_id)
+        assert sample is not None
+        steps = [
+            {
+                "name": name,
+                "status": s.get("status"),
+                "protocol_seconds": None
+                if s.get("finished_at") is None
+                else round(s["finished_at"] - s["started_at"], 3),
+            }
+            for name, s in (run.state or {}).get("steps", {}).items()
+        ]
+        measurements = session.scalars(select(Measurement).where(Measurement.run_id == run_id))
+        rows = list(measurements)
+        exposure_event = session.scalars(
+            select(Event).where(Event.run_id == run_id, Event.kind == "exposure.record")
+        ).first()
+        protocol_time = float((run.state or {}).get("protocol_time", 0.0))
+        sample_id, label = sample.id, sample.label
+    table1: dict[str, dict[str, float]] = {}
+    for m in rows:
+        if m.quantity == "length" and m.region is not None:
+            table1.setdefault(str(m.step), {})[m.region] = m.value
+    return DryRunResult(
+        run_id,
+        sample_id,
+        label,
+        status,
+        steps,
+        len(rows),
+        wall,
+        protocol_time,
+        exposure_event.payload if exposure_event else None,
+        table1,
+        bitmap,
+    )
+
+
+def resume_config(db: Database, run_id: int) -> DryRunConfig:
+    """The configuration a dry run was started with (for ``runs resume``)."""
+    return _config_of(db, run_id)

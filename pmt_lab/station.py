@@ -1,0 +1,267 @@
+"""Composition root: the station's devices, built from config, real or simulated.
+
+This is the one place that chooses between real instruments and simulators. A real
+station reaches each instrument at the URL in its config section; a simulated one starts
+the simulators (each device's side of the same wire protocol) on a pty or a loopback
+socket and connects the *same* drivers to them, so every driver line that runs at the
+bench also runs in a dry run.
+
+The objects here adapt the drivers to what the PMT protocol asks of its devices
+(:mod:`pmt_lab.protocols.pmt_devices`).
+"""
+
+from __future__ import annotations
+
+import asyncio
+import contextlib
+import logging
+import tempfile
+from collections.abc import AsyncIterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from pmt_lab.clock import Clock, VirtualClock
+from pmt_lab.config import Settings
+from pmt_lab.drivers.balance import WeightReading
+from pmt_lab.drivers.connect import balance_from_config, lamp_from_config, radiometer_from_config
+from pmt_lab.drivers.dc2200 import ThorlabsDC2200
+from pmt_lab.drivers.mt_sics import MettlerToledoBalance
+from pmt_lab.drivers.pm100 import ThorlabsPM100
+from pmt_lab.drivers.printer.delivery import deliver
+from pmt_lab.drivers.printer.job import build_job
+from pmt_lab.drivers.printer.profiles import PrinterProfile, get_profile
+from pmt_lab.errors import BadInputError
+from pmt_lab.protocols.pmt_devices import JobDelivery
+
+if TYPE_CHECKING:
+    from pmt_lab.simulators.bench import SimulatedBench
+
+logger = logging.getLogger(__name__)
+
+
+class StationBalance:
+    """The balance as the protocol uses it.
+
+    On a virtual clock the await on the balance lets simulated time run, since the
+    simulator settles on that clock.
+    """
+
+    def __init__(self, driver: MettlerToledoBalance, clock: Clock) -> None:
+        self.driver = driver
+        self.clock = clock
+
+    async def weigh(self, timeout: float | None = None) -> WeightReading:  # noqa: ASYNC109
+        """Return the next stable reading in g."""
+        if isinstance(self.clock, VirtualClock):
+            async with self.clock.waiting():
+                return await self.driver.weigh(timeout)
+        return await self.driver.weigh(timeout)
+
+
+class StationLamp:
+    """The post-cure lamp: on at the configured LED current, off verified."""
+
+    def __init__(self, driver: ThorlabsDC2200, current: float) -> None:
+        self.driver = driver
+        self.current = current
+
+    async def switch_on(self) -> None:
+        """Set the LED current, then switch the output on."""
+        await self.driver.set_current(self.current)
+        await self.driver.set_output(True)
+
+    async def switch_off(self) -> None:
+        """Switch the output off and verify it by reading back."""
+        await self.driver.safe_state()
+
+
+class StationRadiometer:
+    """The power meter at the film plane, read as irradiance."""
+
+    def __init__(self, driver: ThorlabsPM100) -> None:
+        self.driver = driver
+
+    async def irradiance(self) -> float:
+        """Return the irradiance in mW/cm²."""
+        return (await self.driver.read()).irradiance
+
+
+class StationPrinter:
+    """The LCD printer: turns the sample's bitmap into a job and puts it on the stick.
+
+    Parameters
+    ----------
+    profile
+        The printer's profile (resolution, pitch, mirroring, file format).
+    usb_folder
+        The mounted stick.
+    bitmap : (resolution_y, resolution_x) bool
+        What the LCD shows, as seen from above (True = expose).
+    name
+        Job file stem.
+    """
+
+    def __init__(
+        self,
+        profile: PrinterProfile,
+        usb_folder: Path,
+        bitmap: NDArray[np.bool_] | None,
+        name: str = "pmt",
+    ) -> None:
+        self.profile = profile
+        self.usb_folder = usb_folder
+        self.bitmap = bitmap
+        self.name = name
+
+    async def deliver_job(self, exposure: float) -> JobDelivery:
+        """Write the job atomically to the stick, read it back, and describe it."""
+        if self.bitmap is None:
+            raise BadInputError("no exposure bitmap for this sample: give the run a design")
+        job = build_job(self.profile, self.bitmap, exposure, self.name)
+        receipt = await asyncio.to_thread(deliver, job.data, self.usb_folder, job.filename)
+        return JobDelivery(
+            receipt.path.name,
+            receipt.sha256,
+            exposure,
+            self.profile.key,
+            self.profile.pixel_pitch_x,
+            self.profile.pixel_pitch_y,
+        )
+
+
+@dataclass
+class DeviceStatus:
+    """One device as the Station screen and ``status`` show it."""
+
+    name: str
+    url: str
+    simulated: bool
+    detail: str = ""
+
+
+@dataclass
+class Station:
+    """A station's devices on one clock; an async context manager that leaves them safe."""
+
+    clock: Clock
+    balance: StationBalance
+    lamp: StationLamp
+    radiometer: StationRadiometer
+    printer: StationPrinter
+    simulated: bool
+    devices: list[DeviceStatus] = field(default_factory=list)
+    bench: SimulatedBench | None = None
+    """The simulated bench (simulators and their drivers); ``None`` at a real station."""
+    _stack: contextlib.AsyncExitStack = field(default_factory=contextlib.AsyncExitStack)
+
+    async def safe_state(self) -> None:
+        """Lamp off (read back), radiometer and balance idle."""
+        await self.lamp.driver.safe_state()
+        await self.balance.driver.safe_state()
+        await self.radiometer.driver.safe_state()
+
+    async def aclose(self) -> None:
+        """Leave every device safe and disconnect."""
+        try:
+            await self.safe_state()
+        finally:
+            await self._stack.aclose()
+
+    async def __aenter__(self) -> Station:
+        return self
+
+    async def __aexit__(self, *exc: object) -> None:
+        await self.aclose()
+
+
+async def _opened(stack: contextlib.AsyncExitStack, driver: Any) -> Any:
+    await driver.open()
+    stack.push_async_callback(driver.close)
+    return driver
+
+
+async def open_real_station(
+    settings: Settings, clock: Clock, bitmap: NDArray[np.bool_] | None = None
+) -> Station:
+    """Connect to the instruments named in the config (every device must be real)."""
+    stack = contextlib.AsyncExitStack()
+    try:
+        balance = await _opened(stack, balance_from_config(settings.balance))
+        lamp = await _opened(stack, lamp_from_config(settings.lamp))
+        radiometer = await _opened(stack, radiometer_from_config(settings.radiometer))
+    except BaseException:
+        await stack.aclose()
+        raise
+    folder = settings.printer.usb_folder
+    if folder is None:
+        await stack.aclose()
+        raise BadInputError("printer.usb_folder is not set: where is the printer's USB stick?")
+    profile = get_profile(settings.printer.profile)
+    devices = [
+        DeviceStatus("balance", settings.balance.url, False),
+        DeviceStatus("lamp", settings.lamp.url, False),
+        DeviceStatus("radiometer", settings.radiometer.url, False),
+        DeviceStatus("printer", str(folder), False, profile.key),
+    ]
+    return Station(
+        clock,
+        StationBalance(balance, clock),
+        StationLamp(lamp, settings.lamp.current),
+        StationRadiometer(radiometer),
+        StationPrinter(profile, folder, bitmap),
+        False,
+        devices,
+        None,
+        stack,
+    )
+
+
+@contextlib.asynccontextmanager
+async def simulated_station(
+    settings: Settings,
+    clock: Clock,
+    *,
+    usb_folder: Path | None = None,
+    bitmap: NDArray[np.bool_] | None = None,
+) -> AsyncIterator[Station]:
+    """Start the simulated bench, connect the real drivers to it, yield the station.
+
+    The drivers are the production classes speaking their wire protocols to the
+    simulators (:func:`pmt_lab.simulators.bench.build_bench`); seeds and faults come from
+    each config section. The printer simulator reads the USB folder the station writes
+    to (a temporary one by default).
+    """
+    from pmt_lab.simulators.bench import build_bench
+
+    async with contextlib.AsyncExitStack() as stack:
+        if usb_folder is None:
+            usb_folder = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="pmt-usb-")))
+        usb_folder.mkdir(parents=True, exist_ok=True)
+        bench = build_bench(settings, clock, usb_folder=usb_folder)
+        await bench.open()
+        stack.push_async_callback(bench.close)
+        profile = get_profile(settings.printer.profile)
+        devices = [
+            DeviceStatus("balance", "sim", True, "MT-SICS simulator"),
+            DeviceStatus("lamp", "sim", True, "DC2200 simulator (405 nm LED model)"),
+            DeviceStatus("radiometer", "sim", True, "PM100 simulator on the lamp model"),
+            DeviceStatus("printer", str(usb_folder), True, f"{profile.key} simulator"),
+        ]
+        station = Station(
+            clock,
+            StationBalance(bench.balance, clock),
+            StationLamp(bench.lamp, settings.lamp.current),
+            StationRadiometer(bench.radiometer),
+            StationPrinter(profile, usb_folder, bitmap),
+            True,
+            devices,
+            bench,
+        )
+        try:
+            yield station
+        finally:
+            await station.safe_state()
