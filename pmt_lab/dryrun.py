@@ -106,20 +106,32 @@ class ScriptedTechnician:
         """Take the film off the pan (back into the monomer)."""
         self._bench().balance_sim.remove()
 
-    def press_print(self, request: Request) -> None:
-        """Select the newest job on the stick and tap Print."""
+    async def press_print(self, request: Request) -> None:
+        """Select the newest job on the stick and tap Print; a refusal shows at once."""
         printer = self._bench().printer_sim
         assert printer is not None
         files = sorted(printer.files(), key=lambda n: (printer.folder / n).stat().st_mtime)
         if not files:
             raise BadInputError("no job on the simulated USB stick")
-        self._printing = asyncio.get_running_loop().create_task(printer.press_print(files[-1]))
+        task = asyncio.get_running_loop().create_task(printer.press_print(files[-1]))
+        await asyncio.sleep(0)  # the printer checks the file before its LCD lights
+        if task.done():
+            task.result()  # raises the printer's refusal: the operator sees no light
+        self._printing = task
 
     async def wait_for_dark(self, request: Request) -> None:
         """Wait until the LCD is dark again."""
         if self._printing is not None:
             self.exposures.append(await self._printing)
             self._printing = None
+
+    def clear_faults(self, request: Request) -> str:
+        """Fix whatever is wrong on the bench (reseat the cable…), then choose retry."""
+        bench = self._bench()
+        for sim in (bench.balance_sim, bench.lamp_sim, bench.radiometer_sim, bench.printer_sim):
+            if sim is not None:
+                sim.faults.clear()
+        return "retry"
 
     def operator(self) -> ScriptedOperator:
         """The scripted operator acting as this technician."""
@@ -130,7 +142,8 @@ class ScriptedTechnician:
                 "swelling/return/*": self.take_film,
                 "exposure/start": self.press_print,
                 "exposure/end": self.wait_for_dark,
-                "fault/*": "retry",
+                "fault/*": self.clear_faults,
+                "safe_state/*": self.clear_faults,
                 "interrupted/*": "repeat",
                 "repeat/*": "dry run resumed after the process was killed",
             },
@@ -217,6 +230,7 @@ async def run_dry(
     resume_run: int | None = None,
     listener: Callable[[EngineEvent], None] | None = None,
     params: PMTParameters | None = None,
+    on_start: Callable[[Station, ProtocolRun], None] | None = None,
 ) -> DryRunResult:
     """Run (or resume) a dry run to its end and summarise it."""
     start = time.perf_counter()
@@ -267,6 +281,8 @@ async def run_dry(
         run.operator = technician.operator()
         if listener is not None:
             run.listeners.append(listener)
+        if on_start is not None:
+            on_start(station, run)
         status = await run.execute()
     return summarise(db, run.run_id, status, time.perf_counter() - start, what)
 

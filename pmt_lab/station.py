@@ -16,10 +16,10 @@ import asyncio
 import contextlib
 import logging
 import tempfile
-from collections.abc import AsyncIterator
+from collections.abc import AsyncIterator, Awaitable, Callable
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TypeVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,6 +29,7 @@ from pmt_lab.config import Settings
 from pmt_lab.drivers.balance import WeightReading
 from pmt_lab.drivers.connect import balance_from_config, lamp_from_config, radiometer_from_config
 from pmt_lab.drivers.dc2200 import ThorlabsDC2200
+from pmt_lab.drivers.errors import DeviceError
 from pmt_lab.drivers.mt_sics import MettlerToledoBalance
 from pmt_lab.drivers.pm100 import ThorlabsPM100
 from pmt_lab.drivers.printer.delivery import deliver
@@ -41,6 +42,21 @@ if TYPE_CHECKING:
     from pmt_lab.simulators.bench import SimulatedBench
 
 logger = logging.getLogger(__name__)
+
+
+T = TypeVar("T")
+
+
+async def with_reconnect(driver: Any, call: Callable[[], Awaitable[T]]) -> T:
+    """Run ``call``; if the device was lost, reconnect once and run it again."""
+    try:
+        return await call()
+    except DeviceError as exc:
+        if not exc.is_disconnected:
+            raise
+        logger.warning("[%s] lost (%s): reconnecting", exc.device or "device", exc)
+        await driver.reconnect()
+        return await call()
 
 
 class StationBalance:
@@ -56,10 +72,14 @@ class StationBalance:
 
     async def weigh(self, timeout: float | None = None) -> WeightReading:  # noqa: ASYNC109
         """Return the next stable reading in g."""
-        if isinstance(self.clock, VirtualClock):
-            async with self.clock.waiting():
-                return await self.driver.weigh(timeout)
-        return await self.driver.weigh(timeout)
+
+        async def weigh() -> WeightReading:
+            if isinstance(self.clock, VirtualClock):
+                async with self.clock.waiting():
+                    return await self.driver.weigh(timeout)
+            return await self.driver.weigh(timeout)
+
+        return await with_reconnect(self.driver, weigh)
 
 
 class StationLamp:
@@ -71,12 +91,25 @@ class StationLamp:
 
     async def switch_on(self) -> None:
         """Set the LED current, then switch the output on."""
-        await self.driver.set_current(self.current)
-        await self.driver.set_output(True)
+
+        async def on() -> None:
+            await self.driver.set_current(self.current)
+            await self.driver.set_output(True)
+
+        await with_reconnect(self.driver, on)
 
     async def switch_off(self) -> None:
-        """Switch the output off and verify it by reading back."""
-        await self.driver.safe_state()
+        """Switch the output off and verify it by reading back.
+
+        If that cannot be confirmed the controller is reconnected and asked again; a
+        second failure is raised (the operator must switch it off by hand).
+        """
+        try:
+            await self.driver.safe_state()
+        except DeviceError as exc:
+            logger.warning("[lamp] safe state not confirmed (%s): reconnecting", exc)
+            await self.driver.reconnect()
+            await self.driver.safe_state()
 
 
 class StationRadiometer:
@@ -87,7 +120,7 @@ class StationRadiometer:
 
     async def irradiance(self) -> float:
         """Return the irradiance in mW/cm²."""
-        return (await self.driver.read()).irradiance
+        return (await with_reconnect(self.driver, self.driver.read)).irradiance
 
 
 class StationPrinter:
@@ -159,10 +192,20 @@ class Station:
     _stack: contextlib.AsyncExitStack = field(default_factory=contextlib.AsyncExitStack)
 
     async def safe_state(self) -> None:
-        """Lamp off (read back), radiometer and balance idle."""
-        await self.lamp.driver.safe_state()
-        await self.balance.driver.safe_state()
-        await self.radiometer.driver.safe_state()
+        """Lamp off, verified (must succeed); then balance and radiometer idle (best effort).
+
+        A lost lamp controller is reconnected to switch it off; if that fails the error
+        tells the operator to switch it off at the controller.
+        """
+        await self.lamp.switch_off()
+        for name, driver in (
+            ("balance", self.balance.driver),
+            ("radiometer", self.radiometer.driver),
+        ):
+            try:
+                await driver.safe_state()
+            except DeviceError as exc:  # no hazard there: note it and go on
+                logger.warning("[%s] not idle: %s", name, exc)
 
     async def aclose(self) -> None:
         """Leave every device safe and disconnect."""

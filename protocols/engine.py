@@ -542,12 +542,29 @@ class ProtocolRun:
             self.recorder.close()
 
     async def _safe(self, why: str) -> None:
-        try:
-            await self.devices.safe_state()
-        except Exception as exc:
-            logger.exception("run %s: safe state failed (%s)", self.run_id, why)
-            self.emit("safe_state.failed", None, error=str(exc))
-            raise
+        """Put every device in its safe state; if that fails, the operator must act."""
+        while True:
+            try:
+                await self.devices.safe_state()
+                break
+            except Exception as exc:  # the lamp may be on: nothing goes on until it is off
+                logger.error("run %s: safe state failed (%s): %s", self.run_id, why, exc)
+                await self.commit(
+                    events=[EventRecord("devices.safe_failed", {"why": why, "error": str(exc)})]
+                )
+                choice = await self.operator.choose(
+                    Choice(
+                        f"safe_state/{why}",
+                        f"COULD NOT CONFIRM THE DEVICES ARE SAFE: {exc}. Switch the lamp off at "
+                        "its controller, then retry, or confirm it is off by hand.",
+                        ("retry", "switched off by hand"),
+                    )
+                )
+                if choice == "switched off by hand":
+                    await self.commit(
+                        events=[EventRecord("devices.safe", {"why": why, "manual": True})]
+                    )
+                    return
         await self.commit(events=[EventRecord("devices.safe", {"why": why})])
 
     async def _execute(self) -> str:
