@@ -1,0 +1,280 @@
+"""
+materials.py
+------------
+
+Mountain/valley assignment, rods and membrane, and the perimeter treatment.
+
+Mountains (negative fold angle) become rods, valleys and facets membrane. The assignment
+comes from the solved fold-angle signs and must give each crease class one sign
+(surface outline M, near spoke M, far spoke V, gap diagonal M); a class with both signs
+means a star flipped in the solve, which is an error.
+
+Perimeter (the pattern's outline between two surface-polygon corners passes through a
+boundary apex: a *segment* of flat length ``l1`` whose ends are ``lt`` apart in 3D):
+
+* ``none``: the segment is membrane, ``l2 = s l1``.
+* ``partial``: a rod over a fraction ``k`` of the segment so that
+  ``r k l1 + s (1 - k) l1 = lt`` after drying (lengths in the LCD frame are ``l / r``,
+  see :mod:`pmt_lab.design.frames`, so in design-frame terms
+  ``k = (lt / l1 - s / r) / (1 - s / r)``); segments needing ``k`` outside [0, 1] are
+  flagged and clamped.
+* ``full``: every segment and every outline edge is rod: one closed ring.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+from typing import Literal
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from pmt_lab.design.frames import ShrinkRatios
+from pmt_lab.design.geometry import FloatArray, IntArray, boundary_loops, fold_angles
+from pmt_lab.design.tessellation import APEX, CLASS_NAMES, OUTLINE, Tessellation
+from pmt_lab.errors import BadInputError, WorkFailedError
+
+logger = logging.getLogger(__name__)
+
+Perimeter = Literal["none", "partial", "full"]
+PERIMETER_MODES: tuple[Perimeter, ...] = ("none", "partial", "full")
+Placement = Literal["ends", "centre"]
+
+
+@dataclass(frozen=True)
+class Rod:
+    """A rod: a polyline of exposed material in the design frame.
+
+    Attributes
+    ----------
+    points : (k, 2) float
+        Polyline vertices, mm (design frame).
+    ends : (2,) int
+        Tessellation vertex at each end, ``-1`` for a free end (a partial rod piece
+        ending inside a segment); unused for closed rods.
+    closed
+        The polyline is a closed ring (full perimeter).
+    kind
+        ``crease`` (a mountain) or ``perimeter``.
+    loop
+        Tessellation vertices of a closed ring, in order.
+    """
+
+    points: FloatArray
+    ends: tuple[int, int]
+    closed: bool = False
+    kind: str = "crease"
+    loop: tuple[int, ...] = ()
+
+    @property
+    def length(self) -> float:
+        """Polyline length, mm."""
+        pts = np.vstack([self.points, self.points[:1]]) if self.closed else self.points
+        return float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+
+
+@dataclass(frozen=True)
+class Segment:
+    """One perimeter segment: outline chain corner -> boundary apex -> corner.
+
+    Attributes
+    ----------
+    vertices : (3,) int
+        Corner, apex, corner (tessellation vertex ids, outline order).
+    l1
+        Flat (design-frame) chain length, mm.
+    lt
+        3D distance of the chain's ends in the solved state, mm.
+    k
+        Rod fraction used (clamped to [0, 1]); 1 for ``full``, 0 for ``none``.
+    k_raw
+        Rod fraction the budget formula asks for before clamping.
+    feasible
+        ``0 <= k_raw <= 1``.
+    """
+
+    vertices: tuple[int, int, int]
+    l1: float
+    lt: float
+    k: float
+    k_raw: float
+    feasible: bool
+
+
+@dataclass
+class Materials:
+    """Material assignment of a solved design.
+
+    Attributes
+    ----------
+    assignment : (e,) str
+        FOLD assignment per tessellation edge: ``M``, ``V`` or ``B``.
+    fold_angle : (e,) float
+        Fold angle per edge, rad (0 on the boundary).
+    rods
+        Rod polylines.
+    segments
+        Perimeter segments with their rod fractions.
+    perimeter
+        The perimeter mode.
+    class_signs
+        Per crease class, the single sign found (``M`` / ``V``).
+    """
+
+    assignment: list[str]
+    fold_angle: FloatArray
+    rods: list[Rod]
+    segments: list[Segment]
+    perimeter: Perimeter
+    class_signs: dict[str, str] = field(default_factory=dict)
+
+
+def assign(
+    tess: Tessellation,
+    solved: ArrayLike,
+    flat: ArrayLike,
+    ratios: ShrinkRatios,
+    perimeter: Perimeter = "none",
+    placement: Placement = "ends",
+) -> Materials:
+    """Assign mountain/valley, rods and the perimeter treatment.
+
+    Parameters
+    ----------
+    tess
+        The tessellation.
+    solved : (n, 3) float
+        Solved 3D positions, mm.
+    flat : (n, 2) float
+        Flat crease pattern, mm (design frame).
+    ratios
+        Shrink ratios (``s`` and ``r`` set the partial rod fraction).
+    perimeter
+        ``none``, ``partial`` or ``full``.
+    placement
+        Partial rods: ``ends`` (two pieces of ``k l1 / 2`` from the segment's ends) or
+        ``centre`` (one piece centred on the segment).
+
+    Returns
+    -------
+    materials
+        Assignment, rods and segments; raises :class:`WorkFailedError` when a crease
+        class has mixed signs.
+    """
+    if perimeter not in PERIMETER_MODES:
+        raise BadInputError(f"perimeter must be one of {PERIMETER_MODES}, got {perimeter!r}")
+    if placement not in ("ends", "centre"):
+        raise BadInputError(f"placement must be 'ends' or 'centre', got {placement!r}")
+    solved = np.asanyarray(solved, dtype=np.float64)
+    flat = np.asanyarray(flat, dtype=np.float64)
+    topo = tess.topo
+    interior = topo.interior_edge
+    theta = np.zeros(len(topo.edges))
+    theta[interior], _ = fold_angles(solved, topo.hinge[interior])
+    class_signs: dict[str, str] = {}
+    for cls, name in enumerate(CLASS_NAMES):
+        sel = interior & (tess.edge_class == cls)
+        if not np.any(sel):
+            continue
+        mountains = int(np.sum(theta[sel] < 0))
+        valleys = int(np.sum(theta[sel] > 0))
+        if mountains and valleys:
+            raise WorkFailedError(
+                f"crease class {name} has {mountains} mountains and {valleys} valleys: a star "
+                "flipped in the solve"
+            )
+        class_signs[name] = "M" if mountains else "V"
+    assignment = np.where(~interior, "B", np.where(theta < 0, "M", "V")).tolist()
+
+    rods: list[Rod] = []
+    full = perimeter == "full"
+    for e in np.flatnonzero(interior & (theta < 0)).tolist():
+        a, b = topo.edges[e]
+        rods.append(Rod(flat[[a, b]], (int(a), int(b))))
+    loop = boundary_loops(topo)[0]
+    on_outline = tess.edge_class == OUTLINE
+    if not full:
+        # surface-polygon edges on the outline are rods too (closed rod triangles)
+        for e in np.flatnonzero(~interior & on_outline).tolist():
+            a, b = topo.edges[e]
+            rods.append(Rod(flat[[a, b]], (int(a), int(b))))
+    segments = outline_segments(tess, loop, solved, flat, ratios, perimeter)
+    if full:
+        ring = tuple(int(v) for v in loop)
+        rods.append(Rod(flat[loop], (-1, -1), closed=True, kind="perimeter", loop=ring))
+    elif perimeter == "partial":
+        for seg in segments:
+            rods.extend(_partial_rods(seg, flat, placement))
+    logger.info(
+        "materials: %d rods, %d perimeter segments (%s), classes %s",
+        len(rods),
+        len(segments),
+        perimeter,
+        class_signs,
+    )
+    return Materials(assignment, theta, rods, segments, perimeter, class_signs)
+
+
+def outline_segments(
+    tess: Tessellation,
+    loop: IntArray,
+    solved: FloatArray,
+    flat: FloatArray,
+    ratios: ShrinkRatios,
+    perimeter: Perimeter,
+) -> list[Segment]:
+    """Perimeter segments (corner, boundary apex, corner) along the outline loop."""
+    segments = []
+    n = len(loop)
+    # rod fraction from r k l1 + s (1 - k) l1 = lt in LCD terms (l1 drawn as l1 / r)
+    q = ratios.membrane / ratios.rod
+    for i in range(n):
+        apex = int(loop[i])
+        if tess.vertex_kind[apex] != APEX:
+            continue
+        a, b = int(loop[i - 1]), int(loop[(i + 1) % n])
+        l1 = float(np.linalg.norm(flat[apex] - flat[a]) + np.linalg.norm(flat[b] - flat[apex]))
+        lt = float(np.linalg.norm(solved[b] - solved[a]))
+        k_raw = (lt / l1 - q) / (1.0 - q)
+        if perimeter == "none":
+            k = 0.0
+        elif perimeter == "full":
+            k = 1.0
+        else:
+            k = float(np.clip(k_raw, 0.0, 1.0))
+        segments.append(Segment((a, apex, b), l1, lt, k, k_raw, bool(0.0 <= k_raw <= 1.0)))
+    return segments
+
+
+def _sub_polyline(points: FloatArray, start: float, stop: float) -> FloatArray:
+    """Part of a polyline between two arc lengths (mm)."""
+    seg = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    cum = np.concatenate([[0.0], np.cumsum(seg)])
+    inner = [points[j] for j in range(1, len(points) - 1) if start < cum[j] < stop]
+    ends = [np.array([np.interp(s, cum, points[:, d]) for d in range(2)]) for s in (start, stop)]
+    return np.asarray([ends[0], *inner, ends[1]])
+
+
+def _partial_rods(seg: Segment, flat: FloatArray, placement: Placement) -> list[Rod]:
+    if seg.k <= 0.0:
+        return []
+    chain = flat[list(seg.vertices)]
+    a, _, b = seg.vertices
+    length = seg.l1 * seg.k
+    if seg.k >= 1.0:
+        return [Rod(chain, (a, b), kind="perimeter")]
+    if placement == "centre":
+        mid = 0.5 * seg.l1
+        piece = _sub_polyline(chain, mid - 0.5 * length, mid + 0.5 * length)
+        return [Rod(piece, (-1, -1), kind="perimeter")]
+    half = 0.5 * length
+    return [
+        Rod(_sub_polyline(chain, 0.0, half), (a, -1), kind="perimeter"),
+        Rod(_sub_polyline(chain, seg.l1 - half, seg.l1), (-1, b), kind="perimeter"),
+    ]
+
+
+def rod_area_fraction(rods: list[Rod], width: float, pattern_area: float) -> float:
+    """Approximate rod area (length x width, design frame) over the pattern area."""
+    return float(sum(r.length for r in rods) * width / pattern_area)

@@ -1,0 +1,247 @@
+"""
+pipeline.py
+-----------
+
+One design from target to bitmap: tessellate, solve, unfold, assign materials, fit the
+material budget, rasterise. :func:`design` returns everything the exports need; it
+writes nothing.
+
+Budget fit: the developable states of a star-tuck tessellation form a family and the
+solver lands on the one nearest its start, so the initial apex offset selects the apex
+depth and with it the flat material (deeper tucks, more material). The pipeline
+searches the offset (bisection on the monotone LCD-to-target diagonal ratio) until
+the ratio is ``budget_fill / s`` within 1 %, or uses a fixed offset when one is given.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from pmt_lab.design import tessellation as tessellation_mod
+from pmt_lab.design.frames import ShrinkRatios, design_to_lcd, pattern_ratio
+from pmt_lab.design.materials import Materials, Perimeter, Placement, assign
+from pmt_lab.design.printer import DEFAULT_PRINTER, PrinterGrid, printer_grid
+from pmt_lab.design.raster import EndMode, RasterOptions, RasterResult, rasterise
+from pmt_lab.design.solver import SolveResult, SolverOptions, solve
+from pmt_lab.design.targets import Target
+from pmt_lab.design.tessellation import Tessellation, TessellationParameters
+from pmt_lab.design.unfold import FlatPattern, unfold
+from pmt_lab.errors import BadInputError, WorkFailedError
+
+logger = logging.getLogger(__name__)
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class DesignParameters:
+    """Everything that decides a design besides the target.
+
+    Attributes
+    ----------
+    perimeter
+        ``none``, ``partial`` or ``full``.
+    printer
+        Printer profile name.
+    shrink
+        Tessellation shrink (surface polygons scaled by ``1 - shrink``).
+    apex_offset
+        Initial apex depth in mean edges; ``None`` searches it for the budget.
+    budget_fill
+        Aimed LCD-to-target diagonal ratio as a fraction of the budget ``1 / s``.
+    ratios
+        Shrink ratios (paper values unless a calibration provides others).
+    rod_width, end_mode, end_gap
+        Rod drawing, see :class:`RasterOptions` (mm on the LCD).
+    placement
+        Partial perimeter rods: ``ends`` or ``centre``.
+    max_fold_angle_deg
+        Fold-angle limit, degrees.
+    """
+
+    perimeter: Perimeter = "none"
+    printer: str = DEFAULT_PRINTER
+    shrink: float = 0.45
+    apex_offset: float | None = None
+    budget_fill: float = 0.98
+    ratios: ShrinkRatios = field(default_factory=ShrinkRatios)
+    rod_width: float = 0.25
+    end_mode: EndMode = "joined"
+    end_gap: float = 0.15
+    placement: Placement = "ends"
+    max_fold_angle_deg: float = 178.0
+
+    def __post_init__(self) -> None:
+        if not 0.5 <= self.budget_fill <= 1.0:
+            raise BadInputError(f"budget_fill must be in [0.5, 1], got {self.budget_fill}")
+        if not 90.0 < self.max_fold_angle_deg <= 180.0:
+            raise BadInputError(
+                f"max_fold_angle_deg must be in (90, 180], got {self.max_fold_angle_deg}"
+            )
+
+
+@dataclass
+class Design:
+    """A finished design (in memory)."""
+
+    target: Target
+    parameters: DesignParameters
+    grid: PrinterGrid
+    tessellation: Tessellation
+    solution: SolveResult
+    flat: FlatPattern
+    materials: Materials
+    raster: RasterResult
+    apex_offset: float
+    budget_trials: list[tuple[float, float]]
+    timings: dict[str, float]
+
+    @property
+    def lcd_size(self) -> tuple[float, float]:
+        """Pattern bounding box on the LCD (swollen film), mm."""
+        extent = np.ptp(design_to_lcd(self.flat.vertices, self.parameters.ratios), axis=0)
+        return float(extent[0]), float(extent[1])
+
+    @property
+    def pattern_ratio(self) -> float:
+        """LCD pattern diagonal over target bounding-box diagonal."""
+        return pattern_ratio(self.lcd_size, self.target.diagonal)
+
+
+def _solve_at(
+    target: Target, params: DesignParameters, offset: float
+) -> tuple[Tessellation, SolveResult, FlatPattern]:
+    tess = tessellation_mod.build(target, TessellationParameters(params.shrink, offset))
+    options = SolverOptions(max_fold_angle=float(np.radians(params.max_fold_angle_deg)))
+    result = solve(tess, options)
+    flat = unfold(result.vertices, tess.topo)
+    return tess, result, flat
+
+
+def _ratio(target: Target, flat: FlatPattern, ratios: ShrinkRatios) -> float:
+    extent = np.ptp(design_to_lcd(flat.vertices, ratios), axis=0)
+    return pattern_ratio((float(extent[0]), float(extent[1])), target.diagonal)
+
+
+def fit_budget(
+    target: Target, params: DesignParameters, progress: Progress | None = None
+) -> tuple[float, Tessellation, SolveResult, FlatPattern, list[tuple[float, float]]]:
+    """Search the apex offset whose design meets the material budget.
+
+    Returns
+    -------
+    offset, tessellation, solution, flat, trials
+        The chosen offset, its solved design and all ``(offset, ratio)`` tried
+        (ratio ``nan`` where the solve failed).
+    """
+    goal = params.budget_fill * params.ratios.budget_ratio
+    limit = params.ratios.budget_ratio
+    lo, hi = 0.25, 1.2
+    trials: list[tuple[float, float]] = []
+    best: tuple[float, Tessellation, SolveResult, FlatPattern, float] | None = None
+    offset = 0.45
+    for _ in range(10):
+        try:
+            tess, result, flat = _solve_at(target, params, offset)
+        except WorkFailedError as exc:
+            logger.info("offset %.3f: %s", offset, exc)
+            trials.append((offset, float("nan")))
+            lo = offset  # too shallow to converge: go deeper
+            offset = 0.5 * (lo + hi)
+            continue
+        ratio = _ratio(target, flat, params.ratios)
+        trials.append((offset, ratio))
+        if progress:
+            progress(f"apex offset {offset:.3f}: pattern/target ratio {ratio:.3f} (aim {goal:.3f})")
+        if ratio <= limit and (best is None or abs(ratio - goal) < abs(best[4] - goal)):
+            best = (offset, tess, result, flat, ratio)
+        if abs(ratio - goal) <= 0.01 * goal:
+            break
+        if ratio > goal:
+            hi = offset
+        else:
+            lo = offset
+        offset = 0.5 * (lo + hi)
+    if best is None:
+        shown = ", ".join(f"{o:.2f}→{r:.2f}" for o, r in trials)
+        raise WorkFailedError(
+            f"material budget: no apex depth gives a pattern/target diagonal ratio within "
+            f"1/s = {limit:.3f} (tried {shown}); raise shrink (now {params.shrink})"
+        )
+    return best[0], best[1], best[2], best[3], trials
+
+
+def design(target: Target, params: DesignParameters, progress: Progress | None = None) -> Design:
+    """Run the design pipeline on a validated target.
+
+    Parameters
+    ----------
+    target
+        Validated target (mm).
+    params
+        Design parameters.
+    progress
+        Called with one-line progress messages.
+
+    Returns
+    -------
+    design
+        Everything the exports need.
+    """
+    grid = printer_grid(params.printer)
+    say = progress or (lambda message: None)
+    timings: dict[str, float] = {}
+    # fits the panel at all? the pattern is about budget_fill / s times the target
+    extent = np.sort(np.ptp(target.vertices, axis=0))[::-1][:2]
+    estimate = extent * params.budget_fill * params.ratios.budget_ratio
+    panel = np.sort(np.asarray(grid.size))[::-1]
+    if np.any(estimate > panel):
+        raise BadInputError(
+            f"target {target.name} ({extent[0]:.1f} × {extent[1]:.1f} mm) needs a pattern of "
+            f"about {estimate[0]:.0f} × {estimate[1]:.0f} mm, larger than the {grid.name} panel "
+            f"({panel[0]:.1f} × {panel[1]:.1f} mm)"
+        )
+    t0 = time.perf_counter()
+    if params.apex_offset is None:
+        say("solving for developability and the material budget")
+        offset, tess, solution, flat, trials = fit_budget(target, params, progress)
+    else:
+        say("solving for developability")
+        offset = params.apex_offset
+        tess, solution, flat = _solve_at(target, params, offset)
+        trials = [(offset, _ratio(target, flat, params.ratios))]
+    timings["solve_and_unfold"] = time.perf_counter() - t0
+    t1 = time.perf_counter()
+    materials = assign(
+        tess, solution.vertices, flat.vertices, params.ratios, params.perimeter, params.placement
+    )
+    timings["materials"] = time.perf_counter() - t1
+    say(f"rasterising on {grid.name} ({grid.pitch * 1000:.0f} µm)")
+    t2 = time.perf_counter()
+    raster = rasterise(
+        materials.rods,
+        flat.vertices,
+        params.ratios,
+        grid,
+        RasterOptions(params.rod_width, params.end_mode, params.end_gap),
+    )
+    timings["raster"] = time.perf_counter() - t2
+    timings["total"] = time.perf_counter() - t0
+    return Design(
+        target=target,
+        parameters=params,
+        grid=grid,
+        tessellation=tess,
+        solution=solution,
+        flat=flat,
+        materials=materials,
+        raster=raster,
+        apex_offset=offset,
+        budget_trials=trials,
+        timings=timings,
+    )
