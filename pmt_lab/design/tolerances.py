@@ -22,7 +22,8 @@ class Tolerances:
     zero
         Floating-point zero for normalised quantities (lengths / mean edge length).
     degenerate_area
-        A face whose area is below ``degenerate_area * mean_edge**2`` counts as zero-area.
+        A face whose area is below ``degenerate_area * mean_edge**2`` counts as zero-area
+        (STL and PLY store float32, so exact zeros arrive as about 1e-7 of a face).
     merge
         Vertices closer than ``merge * mean_edge`` are the same vertex on import.
     constraint
@@ -38,7 +39,7 @@ class Tolerances:
     """
 
     zero: float = 1e-12
-    degenerate_area: float = 1e-8
+    degenerate_area: float = 1e-6
     merge: float = 1e-8
     constraint: float = 1e-11
     step: float = 1e-7
