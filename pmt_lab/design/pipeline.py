@@ -128,6 +128,24 @@ def _ratio(target: Target, flat: FlatPattern, ratios: ShrinkRatios) -> float:
     return pattern_ratio((float(extent[0]), float(extent[1])), target.diagonal)
 
 
+def _next_offset(trials: list[tuple[float, float]], goal: float, lo: float, hi: float) -> float:
+    """Secant step through the two latest converged trials, kept inside (lo, hi).
+
+    The ratio is close to linear in the offset, so this usually lands within the 1 %
+    tolerance on the third solve; it falls back to bisection when the secant leaves the
+    bracket.
+    """
+    good = [(o, r) for o, r in trials if np.isfinite(r)]
+    if len(good) >= 2:
+        (o1, r1), (o2, r2) = good[-2], good[-1]
+        if abs(r2 - r1) > 1e-9:
+            guess = o2 + (goal - r2) * (o2 - o1) / (r2 - r1)
+            margin = 0.05 * (hi - lo)
+            if lo + margin < guess < hi - margin:
+                return float(guess)
+    return 0.5 * (lo + hi)
+
+
 def fit_budget(
     target: Target, params: DesignParameters, progress: Progress | None = None
 ) -> tuple[float, Tessellation, SolveResult, FlatPattern, list[tuple[float, float]]]:
@@ -166,7 +184,7 @@ def fit_budget(
             hi = offset
         else:
             lo = offset
-        offset = 0.5 * (lo + hi)
+        offset = _next_offset(trials, goal, lo, hi)
     if best is None:
         shown = ", ".join(f"{o:.2f}→{r:.2f}" for o, r in trials)
         raise WorkFailedError(

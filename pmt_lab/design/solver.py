@@ -87,7 +87,7 @@ class SolverOptions:
 
     max_iterations: int = 80
     fit_iterations: int = 20
-    stall_iterations: int = 40
+    stall_iterations: int = 25
     step_clamp: float = 0.05
     fit_weight: float = 1.0
     proximal: float = 1e-3
