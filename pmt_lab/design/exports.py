@@ -57,8 +57,7 @@ def fold_dict(design: Design) -> dict[str, Any]:
     fraction = np.array([1.0 if tuple(e) in rod_edges else 0.0 for e in topo.edges.tolist()])
     index = {tuple(e): i for i, e in enumerate(topo.edges.tolist())}
     for seg in mats.segments:
-        a, apex, b = seg.vertices
-        for u, v in ((a, apex), (apex, b)):
+        for u, v in zip(seg.vertices[:-1], seg.vertices[1:], strict=True):
             fraction[index[(min(u, v), max(u, v))]] = seg.k
     if mats.perimeter == "full":
         loop = boundary_loops(topo)[0]
@@ -274,6 +273,8 @@ def report_dict(design: Design, files: dict[str, str | None]) -> dict[str, Any]:
             "end_gap_mm": params.end_gap,
             "partial_placement": params.placement,
             "max_fold_angle_deg": params.max_fold_angle_deg,
+            "boundary_chain_ratio": params.boundary_chain_ratio,
+            "boundary_stars": params.perimeter != "full",
         },
         "shrink_ratios": ratios.to_dict(),
         "printer": design.grid.to_dict(),

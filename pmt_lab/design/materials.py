@@ -40,6 +40,8 @@ logger = logging.getLogger(__name__)
 Perimeter = Literal["none", "partial", "full"]
 PERIMETER_MODES: tuple[Perimeter, ...] = ("none", "partial", "full")
 Placement = Literal["ends", "centre"]
+#: Round-off allowed on k's range [0, 1] (rigid outline edges give k = 1 to ~1e-14).
+FEASIBLE_SLACK = 1e-9
 
 
 @dataclass(frozen=True)
@@ -80,8 +82,9 @@ class Segment:
 
     Attributes
     ----------
-    vertices : (3,) int
-        Corner, apex, corner (tessellation vertex ids, outline order).
+    vertices : (k,) int
+        Outline vertices of the segment in outline order: corner, boundary apex, corner
+        (with boundary stars) or the two ends of a rigid outline edge (full perimeter).
     l1
         Flat (design-frame) chain length, mm.
     lt
@@ -94,7 +97,7 @@ class Segment:
         ``0 <= k_raw <= 1``.
     """
 
-    vertices: tuple[int, int, int]
+    vertices: tuple[int, ...]
     l1: float
     lt: float
     k: float
@@ -229,22 +232,32 @@ def outline_segments(
     n = len(loop)
     # rod fraction from r k l1 + s (1 - k) l1 = lt in LCD terms (l1 drawn as l1 / r)
     q = ratios.membrane / ratios.rod
-    for i in range(n):
-        apex = int(loop[i])
-        if tess.vertex_kind[apex] != APEX:
-            continue
-        a, b = int(loop[i - 1]), int(loop[(i + 1) % n])
-        l1 = float(np.linalg.norm(flat[apex] - flat[a]) + np.linalg.norm(flat[b] - flat[apex]))
-        lt = float(np.linalg.norm(solved[b] - solved[a]))
+
+    def make(chain: tuple[int, ...]) -> Segment:
+        pts = flat[list(chain)]
+        l1 = float(np.sum(np.linalg.norm(np.diff(pts, axis=0), axis=1)))
+        lt = float(np.linalg.norm(solved[chain[-1]] - solved[chain[0]]))
         k_raw = (lt / l1 - q) / (1.0 - q)
-        if perimeter == "none":
-            k = 0.0
-        elif perimeter == "full":
-            k = 1.0
-        else:
-            k = float(np.clip(k_raw, 0.0, 1.0))
-        segments.append(Segment((a, apex, b), l1, lt, k, k_raw, bool(0.0 <= k_raw <= 1.0)))
+        k = {"none": 0.0, "full": 1.0}.get(perimeter, float(np.clip(k_raw, 0.0, 1.0)))
+        feasible = -FEASIBLE_SLACK <= k_raw <= 1.0 + FEASIBLE_SLACK
+        return Segment(chain, l1, lt, k, k_raw, bool(feasible))
+
+    has_apex = bool(np.any(tess.vertex_kind[loop] == APEX))
+    for i in range(n):
+        here = int(loop[i])
+        if has_apex:
+            if tess.vertex_kind[here] == APEX:
+                segments.append(make((int(loop[i - 1]), here, int(loop[(i + 1) % n]))))
+        elif tess.edge_class[_edge_index(tess, here, int(loop[(i + 1) % n]))] != OUTLINE:
+            # without boundary stars the segments between polygons are single gap diagonals
+            segments.append(make((here, int(loop[(i + 1) % n]))))
     return segments
+
+
+def _edge_index(tess: Tessellation, a: int, b: int) -> int:
+    edges = tess.topo.edges
+    lo, hi = min(a, b), max(a, b)
+    return int(np.flatnonzero((edges[:, 0] == lo) & (edges[:, 1] == hi))[0])
 
 
 def _sub_polyline(points: FloatArray, start: float, stop: float) -> FloatArray:
@@ -260,7 +273,7 @@ def _partial_rods(seg: Segment, flat: FloatArray, placement: Placement) -> list[
     if seg.k <= 0.0:
         return []
     chain = flat[list(seg.vertices)]
-    a, _, b = seg.vertices
+    a, b = seg.vertices[0], seg.vertices[-1]
     length = seg.l1 * seg.k
     if seg.k >= 1.0:
         return [Rod(chain, (a, b), kind="perimeter")]

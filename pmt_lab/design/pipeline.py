@@ -18,7 +18,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
@@ -36,6 +36,9 @@ from pmt_lab.errors import BadInputError, WorkFailedError
 logger = logging.getLogger(__name__)
 
 Progress = Callable[[str], None]
+
+#: Solves the apex-offset search may spend on the material budget.
+MAX_BUDGET_TRIALS = 7
 
 
 @dataclass(frozen=True)
@@ -62,6 +65,12 @@ class DesignParameters:
         Partial perimeter rods: ``ends`` or ``centre``.
     max_fold_angle_deg
         Fold-angle limit, degrees.
+    boundary_chain_ratio
+        Perimeter none/partial: chord over length of each outline segment
+        (corner -> boundary apex -> corner) in the solved state. Boundary apexes are not
+        held by developability, so this sets how deeply the boundary tucks fold; the
+        partial rod fraction is feasible only above ``s / r`` (0.669 with the paper's
+        ratios), and 0.72 gives ``k`` of about 0.15.
     """
 
     perimeter: Perimeter = "none"
@@ -75,10 +84,15 @@ class DesignParameters:
     end_gap: float = 0.15
     placement: Placement = "ends"
     max_fold_angle_deg: float = 178.0
+    boundary_chain_ratio: float = 0.72
 
     def __post_init__(self) -> None:
         if not 0.5 <= self.budget_fill <= 1.0:
             raise BadInputError(f"budget_fill must be in [0.5, 1], got {self.budget_fill}")
+        if not 0.0 < self.boundary_chain_ratio < 1.0:
+            raise BadInputError(
+                f"boundary_chain_ratio must be in (0, 1), got {self.boundary_chain_ratio}"
+            )
         if not 90.0 < self.max_fold_angle_deg <= 180.0:
             raise BadInputError(
                 f"max_fold_angle_deg must be in (90, 180], got {self.max_fold_angle_deg}"
@@ -116,9 +130,23 @@ class Design:
 def _solve_at(
     target: Target, params: DesignParameters, offset: float
 ) -> tuple[Tessellation, SolveResult, FlatPattern]:
-    tess = tessellation_mod.build(target, TessellationParameters(params.shrink, offset))
-    options = SolverOptions(max_fold_angle=float(np.radians(params.max_fold_angle_deg)))
-    result = solve(tess, options)
+    # the full perimeter drops the boundary stars: the outline is then rigid rod edges
+    boundary_stars = params.perimeter != "full"
+    tess = tessellation_mod.build(
+        target, TessellationParameters(params.shrink, offset, boundary_stars)
+    )
+    options = SolverOptions(
+        max_fold_angle=float(np.radians(params.max_fold_angle_deg)),
+        boundary_chain_ratio=params.boundary_chain_ratio if boundary_stars else None,
+    )
+    try:
+        result = solve(tess, options)
+    except WorkFailedError:
+        if options.boundary_chain_ratio is None:
+            raise
+        # the boundary tucks cannot be that shallow here: leave the boundary apexes free
+        logger.info("offset %.3f: boundary chain ratio not reachable, boundary apexes free", offset)
+        result = solve(tess, replace(options, boundary_chain_ratio=None))
     flat = unfold(result.vertices, tess.topo)
     return tess, result, flat
 
@@ -159,11 +187,11 @@ def fit_budget(
     """
     goal = params.budget_fill * params.ratios.budget_ratio
     limit = params.ratios.budget_ratio
-    lo, hi = 0.25, 1.2
+    lo, hi = 0.25, 1.0
     trials: list[tuple[float, float]] = []
     best: tuple[float, Tessellation, SolveResult, FlatPattern, float] | None = None
     offset = 0.45
-    for _ in range(10):
+    for _ in range(MAX_BUDGET_TRIALS):
         try:
             tess, result, flat = _solve_at(target, params, offset)
         except WorkFailedError as exc:

@@ -83,6 +83,11 @@ class SolverOptions:
         allows (see :mod:`pmt_lab.design.frames`). ``None``: no depth term.
     depth_weight
         Weight of the apex-depth term.
+    boundary_chain_ratio
+        When set, a soft term moves each boundary apex (not held by developability) so
+        that its outline segment corner -> apex -> corner has ``chord / length`` equal
+        to this value (0 < value < 1): how deeply the boundary tucks fold, which sets
+        the partial perimeter's rod fractions.
     """
 
     max_iterations: int = 80
@@ -96,12 +101,17 @@ class SolverOptions:
     full_perimeter: bool = False
     apex_depth: float | None = None
     depth_weight: float = 1.0
+    boundary_chain_ratio: float | None = None
 
     def __post_init__(self) -> None:
         if self.max_iterations < 1:
             raise BadInputError(f"max_iterations must be >= 1, got {self.max_iterations}")
         if not 0.0 < self.step_clamp <= 1.0:
             raise BadInputError(f"step_clamp must be in (0, 1], got {self.step_clamp}")
+        if self.boundary_chain_ratio is not None and not 0.0 < self.boundary_chain_ratio < 1.0:
+            raise BadInputError(
+                f"boundary_chain_ratio must be in (0, 1), got {self.boundary_chain_ratio}"
+            )
         if self.apex_depth is not None and not 0.0 < self.apex_depth <= 3.0:
             raise BadInputError(f"apex_depth must be in (0, 3] mean edges, got {self.apex_depth}")
         if not 0.0 < self.max_fold_angle <= np.pi:
@@ -277,6 +287,20 @@ class Problem:
         )
         vals = np.concatenate([g.reshape(-1), -g.reshape(-1)])
         return residual, (rows, cols, vals)
+
+    def chain_goal(self, x: FloatArray, ratio: float) -> FloatArray:
+        """(b, 3) float: where each boundary apex gives its segment ``chord/length = ratio``."""
+        a = x[self.segment_ends[:, 0]]
+        b = x[self.segment_ends[:, 1]]
+        t = x[self.boundary_apexes]
+        mid = 0.5 * (a + b)
+        chord = b - a
+        c = np.linalg.norm(chord, axis=1)
+        off = t - mid
+        off -= (np.einsum("ij,ij->i", off, chord) / c**2)[:, None] * chord
+        u = off / np.maximum(np.linalg.norm(off, axis=1), tol.zero)[:, None]
+        height = 0.5 * c * np.sqrt(1.0 / ratio**2 - 1.0)
+        return np.asarray(mid + height[:, None] * u)
 
     def collinear(
         self, x: FloatArray, jacobian: bool = True
@@ -472,6 +496,18 @@ def solve(
                 [rows, np.repeat(apex_cols.reshape(-1, 3), 3, axis=1).reshape(-1)]
             )
             cols = np.concatenate([cols, np.tile(apex_cols.reshape(-1, 3), (1, 3)).reshape(-1)])
+        if options.boundary_chain_ratio is not None and len(problem.boundary_apexes):
+            # pull each boundary apex to the height over its chord's midpoint at which
+            # chord / (|a t| + |t b|) is the requested ratio (goal fixed per iteration)
+            goal = problem.chain_goal(x, options.boundary_chain_ratio)
+            ids = problem.boundary_apexes
+            b_cols = (3 * ids[:, None] + np.arange(3)).reshape(-1)
+            grad[b_cols] += (options.fit_weight * (x[ids] - goal)).reshape(-1)
+            rows = np.concatenate([rows, b_cols])
+            cols = np.concatenate([cols, b_cols])
+            eye = np.zeros((len(b_cols), 1, 1))
+            eye[:] = options.fit_weight
+            blocks = np.concatenate([blocks.reshape(-1), eye.reshape(-1)])
         hess = sp.coo_matrix((blocks.reshape(-1), (rows, cols)), shape=(n, n))
         hess = hess + options.proximal * sp.identity(n)
         k = jac.shape[0]

@@ -65,6 +65,7 @@ class TessellationParameters:
 
     shrink: float = 0.2
     offset: float = 0.6
+    boundary_stars: bool = True
 
     def __post_init__(self) -> None:
         if not 0.0 < self.shrink < 0.5:
@@ -152,6 +153,8 @@ def build(target: Target, parameters: TessellationParameters | None = None) -> T
     interior = ttopo.interior_edge
     has_star = np.zeros(len(tv), dtype=bool)
     has_star[ttopo.edges[interior].reshape(-1)] = True
+    if not parameters.boundary_stars:
+        has_star &= ~ttopo.boundary_vertex
     apex_index = np.full(len(tv), -1, dtype=np.int64)
     apex_index[has_star] = 3 * m + np.arange(int(has_star.sum()))
 
@@ -179,6 +182,8 @@ def build(target: Target, parameters: TessellationParameters | None = None) -> T
         # face f0 holds a -> b, face f1 holds b -> a
         for v, w, p_face, q_face in ((b, a, f0, f1), (a, b, f1, f0)):
             t = apex_index[v]
+            if t < 0:
+                continue  # boundary vertex without a star
             bpv = corner_pos[(int(p_face), int(v))]
             bpw = corner_pos[(int(p_face), int(w))]
             bqv = corner_pos[(int(q_face), int(v))]

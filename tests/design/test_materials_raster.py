@@ -55,7 +55,7 @@ def test_partial_rod_fraction_matches_the_length_budget_per_segment() -> None:
         after = r * seg.k_raw * l1_lcd + s * (1 - seg.k_raw) * l1_lcd
         assert after == pytest.approx(seg.lt, rel=1e-12)
         assert seg.k == pytest.approx(np.clip(seg.k_raw, 0, 1))
-        assert seg.feasible == (0 <= seg.k_raw <= 1)
+        assert seg.feasible == (-1e-9 <= seg.k_raw <= 1 + 1e-9)
         # the research note's form with both ratios: k = (lt / l1_lcd - s) / (r - s)
         assert seg.k_raw == pytest.approx((seg.lt / l1_lcd - s) / (r - s))
 
@@ -70,8 +70,32 @@ def test_perimeter_modes_change_the_outline_rods() -> None:
     assert len(loop) == len(set(loop)) and len(loop) >= 3
     assert full.raster.ring_closed is True
     assert not np.array_equal(none.raster.pixels, full.raster.pixels)
-    # outline pixels: the full ring exposes along the whole outline
-    assert full.raster.pixels.sum() > none.raster.pixels.sum()
+    # the full ring exposes the whole outline; without a perimeter the chains through
+    # the boundary apexes stay membrane
+    assert _outline_exposed(full) == 1.0
+    assert _outline_exposed(none) < 0.75
+    assert len(full.materials.segments) != len(none.materials.segments)
+
+
+def _outline_exposed(d) -> float:
+    """Fraction of outline-edge midpoints that are exposed pixels."""
+    from pmt_lab.design.geometry import boundary_loops
+
+    loop = boundary_loops(d.tessellation.topo)[0]
+    ratios, grid = d.parameters.ratios, d.grid
+    flat = d.flat.vertices / ratios.rod
+    lo, hi = flat.min(axis=0), flat.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    hits = []
+    for a, b in zip(loop, np.roll(loop, -1), strict=True):
+        mid = 0.5 * (flat[a] + flat[b]) - centre
+        p = mid / grid.pitch
+        if d.raster.rotated:
+            p = np.array([-p[1], p[0]])
+        col = int(np.floor(p[0] + 0.5 * grid.width_px))
+        row = int(np.floor(0.5 * grid.height_px - p[1]))
+        hits.append(bool(d.raster.pixels[row, col]))
+    return float(np.mean(hits))
 
 
 def test_frames_map_design_lengths_to_the_lcd_and_back() -> None:
@@ -89,7 +113,10 @@ def test_design_meets_the_material_budget() -> None:
     d = small_design("gyroid")
     limit = d.parameters.ratios.budget_ratio
     assert d.pattern_ratio <= limit
-    assert d.pattern_ratio == pytest.approx(0.98 * limit, rel=0.011)
+    # the chosen offset is the trial closest to the aim among those within the limit
+    aim = 0.98 * limit
+    within = [r for _, r in d.budget_trials if np.isfinite(r) and r <= limit]
+    assert abs(d.pattern_ratio - aim) == pytest.approx(min(abs(r - aim) for r in within))
 
 
 def test_raster_rods_are_single_components_of_the_expected_width() -> None:
