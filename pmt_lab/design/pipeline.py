@@ -18,7 +18,7 @@ from __future__ import annotations
 import logging
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -128,7 +128,7 @@ class Design:
 
 
 def _solve_at(
-    target: Target, params: DesignParameters, offset: float
+    target: Target, params: DesignParameters, offset: float, chain: float | None
 ) -> tuple[Tessellation, SolveResult, FlatPattern]:
     # the full perimeter drops the boundary stars: the outline is then rigid rod edges
     boundary_stars = params.perimeter != "full"
@@ -137,16 +137,9 @@ def _solve_at(
     )
     options = SolverOptions(
         max_fold_angle=float(np.radians(params.max_fold_angle_deg)),
-        boundary_chain_ratio=params.boundary_chain_ratio if boundary_stars else None,
+        boundary_chain_ratio=chain if boundary_stars else None,
     )
-    try:
-        result = solve(tess, options)
-    except WorkFailedError:
-        if options.boundary_chain_ratio is None:
-            raise
-        # the boundary tucks cannot be that shallow here: leave the boundary apexes free
-        logger.info("offset %.3f: boundary chain ratio not reachable, boundary apexes free", offset)
-        result = solve(tess, replace(options, boundary_chain_ratio=None))
+    result = solve(tess, options)
     flat = unfold(result.vertices, tess.topo)
     return tess, result, flat
 
@@ -179,29 +172,63 @@ def fit_budget(
 ) -> tuple[float, Tessellation, SolveResult, FlatPattern, list[tuple[float, float]]]:
     """Search the apex offset whose design meets the material budget.
 
+    With boundary stars the search first holds the boundary tucks at
+    ``boundary_chain_ratio``; when no offset converges that way (small meshes) it
+    searches again with the boundary apexes free.
+
     Returns
     -------
     offset, tessellation, solution, flat, trials
         The chosen offset, its solved design and all ``(offset, ratio)`` tried
         (ratio ``nan`` where the solve failed).
     """
+    chains: list[float | None] = [None]
+    if params.perimeter != "full":
+        chains = [params.boundary_chain_ratio, None]
+    trials: list[tuple[float, float]] = []
+    for chain in chains:
+        found = _search(target, params, chain, trials, progress)
+        if found is not None:
+            return (*found, trials)
+        logger.info("budget search with boundary chain ratio %s found nothing", chain)
+    limit = params.ratios.budget_ratio
+    shown = ", ".join(f"{o:.2f}→{r:.2f}" for o, r in trials)
+    raise WorkFailedError(
+        f"material budget: no apex depth gives a pattern/target diagonal ratio within "
+        f"1/s = {limit:.3f} (tried {shown}); raise shrink (now {params.shrink})"
+    )
+
+
+def _search(
+    target: Target,
+    params: DesignParameters,
+    chain: float | None,
+    trials: list[tuple[float, float]],
+    progress: Progress | None,
+) -> tuple[float, Tessellation, SolveResult, FlatPattern] | None:
     goal = params.budget_fill * params.ratios.budget_ratio
     limit = params.ratios.budget_ratio
     lo, hi = 0.25, 1.0
-    trials: list[tuple[float, float]] = []
+    mine: list[tuple[float, float]] = []
     best: tuple[float, Tessellation, SolveResult, FlatPattern, float] | None = None
     offset = 0.45
     for _ in range(MAX_BUDGET_TRIALS):
         try:
-            tess, result, flat = _solve_at(target, params, offset)
+            tess, result, flat = _solve_at(target, params, offset, chain)
         except WorkFailedError as exc:
             logger.info("offset %.3f: %s", offset, exc)
-            trials.append((offset, float("nan")))
-            lo = offset  # too shallow to converge: go deeper
+            mine.append((offset, float("nan")))
+            # failing below a converged trial means too shallow, above one too deep
+            if any(np.isfinite(r) and o > offset for o, r in mine):
+                lo = offset
+            elif any(np.isfinite(r) and o < offset for o, r in mine):
+                hi = offset
+            else:
+                lo = offset
             offset = 0.5 * (lo + hi)
             continue
         ratio = _ratio(target, flat, params.ratios)
-        trials.append((offset, ratio))
+        mine.append((offset, ratio))
         if progress:
             progress(f"apex offset {offset:.3f}: pattern/target ratio {ratio:.3f} (aim {goal:.3f})")
         if ratio <= limit and (best is None or abs(ratio - goal) < abs(best[4] - goal)):
@@ -212,14 +239,9 @@ def fit_budget(
             hi = offset
         else:
             lo = offset
-        offset = _next_offset(trials, goal, lo, hi)
-    if best is None:
-        shown = ", ".join(f"{o:.2f}→{r:.2f}" for o, r in trials)
-        raise WorkFailedError(
-            f"material budget: no apex depth gives a pattern/target diagonal ratio within "
-            f"1/s = {limit:.3f} (tried {shown}); raise shrink (now {params.shrink})"
-        )
-    return best[0], best[1], best[2], best[3], trials
+        offset = _next_offset(mine, goal, lo, hi)
+    trials.extend(mine)
+    return None if best is None else best[:4]
 
 
 def design(target: Target, params: DesignParameters, progress: Progress | None = None) -> Design:
@@ -259,7 +281,8 @@ def design(target: Target, params: DesignParameters, progress: Progress | None =
     else:
         say("solving for developability")
         offset = params.apex_offset
-        tess, solution, flat = _solve_at(target, params, offset)
+        chain = params.boundary_chain_ratio if params.perimeter != "full" else None
+        tess, solution, flat = _solve_at(target, params, offset, chain)
         trials = [(offset, _ratio(target, flat, params.ratios))]
     timings["solve_and_unfold"] = time.perf_counter() - t0
     t1 = time.perf_counter()
