@@ -282,7 +282,13 @@ def design(target: Target, params: DesignParameters, progress: Progress | None =
         say("solving for developability")
         offset = params.apex_offset
         chain = params.boundary_chain_ratio if params.perimeter != "full" else None
-        tess, solution, flat = _solve_at(target, params, offset, chain)
+        try:
+            tess, solution, flat = _solve_at(target, params, offset, chain)
+        except WorkFailedError:
+            if chain is None:
+                raise
+            logger.info("boundary chain ratio not reachable at offset %.3f: apexes free", offset)
+            tess, solution, flat = _solve_at(target, params, offset, None)
         trials = [(offset, _ratio(target, flat, params.ratios))]
     timings["solve_and_unfold"] = time.perf_counter() - t0
     t1 = time.perf_counter()
