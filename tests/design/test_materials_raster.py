@@ -179,3 +179,27 @@ def test_printer_profiles() -> None:
     with pytest.raises(BadInputError, match="unknown printer"):
         printer_grid("ender-3")
     assert set(CLASS_NAMES) == {"outline", "near_spoke", "far_spoke", "gap_diagonal"}
+
+
+def test_full_perimeter_segments_keep_their_length() -> None:
+    d = small_design("gyroid", "full")
+    assert not np.any((d.tessellation.vertex_kind == 1) & d.tessellation.topo.boundary_vertex)
+    for seg in d.materials.segments:
+        assert seg.l1 == pytest.approx(seg.lt, rel=1e-9)  # l1 = lt: rigid outline edges
+        assert seg.k == 1.0 and seg.feasible
+
+
+def test_raster_detects_rods_that_merge() -> None:
+    from pmt_lab.design.materials import Rod
+
+    d = small_design("dome")
+    # two parallel rods one rod width apart: drawn separately (gapped) they must touch
+    w = d.parameters.rod_width * d.parameters.ratios.rod
+    rods = [
+        Rod(np.array([[0.0, 0.0], [5.0, 0.0]]), (-1, -1)),
+        Rod(np.array([[0.0, 0.6 * w], [5.0, 0.6 * w]]), (-1, -1)),
+    ]
+    with pytest.raises(WorkFailedError, match="merged"):
+        rasterise(
+            rods, d.flat.vertices, d.parameters.ratios, d.grid, RasterOptions(end_mode="gapped")
+        )

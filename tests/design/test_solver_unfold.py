@@ -71,3 +71,19 @@ def test_solver_options_are_range_checked() -> None:
         SolverOptions(step_clamp=0.0)
     with pytest.raises(BadInputError, match="max_fold_angle"):
         SolverOptions(max_fold_angle=4.0)
+
+
+def test_fold_angle_limit_is_enforced_as_an_active_set() -> None:
+    from pmt_lab.design.geometry import fold_angles
+
+    tess = tessellation.build(small_target("gyroid"), TessellationParameters(0.45, 0.45))
+    free = solve(tess)
+    topo = tess.topo
+    theta, _ = fold_angles(free.vertices, topo.hinge[topo.interior_edge])
+    limit = np.radians(155.0)
+    assert np.max(np.abs(theta)) > limit + np.radians(5)  # the limit binds
+    limited = solve(tess, SolverOptions(max_fold_angle=limit))
+    theta, _ = fold_angles(limited.vertices, topo.hinge[topo.interior_edge])
+    assert limited.active_limits > 0
+    assert np.max(np.abs(theta)) <= limit + 1e-9
+    assert limited.developability_residual < 1e-9
