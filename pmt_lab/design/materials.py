@@ -175,19 +175,7 @@ def assign(
     interior = topo.interior_edge
     theta = np.zeros(len(topo.edges))
     theta[interior], _ = fold_angles(solved, topo.hinge[interior])
-    class_signs: dict[str, str] = {}
-    for cls, name in enumerate(CLASS_NAMES):
-        sel = interior & (tess.edge_class == cls)
-        if not np.any(sel):
-            continue
-        mountains = int(np.sum(theta[sel] < 0))
-        valleys = int(np.sum(theta[sel] > 0))
-        if mountains and valleys:
-            raise WorkFailedError(
-                f"crease class {name} has {mountains} mountains and {valleys} valleys: a star "
-                "flipped in the solve"
-            )
-        class_signs[name] = "M" if mountains else "V"
+    class_signs = crease_class_signs(tess, theta)
     assignment = np.where(~interior, "B", np.where(theta < 0, "M", "V")).tolist()
 
     rods: list[Rod] = []
@@ -217,6 +205,49 @@ def assign(
         class_signs,
     )
     return Materials(assignment, theta, rods, segments, perimeter, class_signs)
+
+
+def crease_class_signs(tess: Tessellation, theta: FloatArray) -> dict[str, str]:
+    """The single assignment (``M`` / ``V``) of each crease class.
+
+    Parameters
+    ----------
+    tess
+        The tessellation.
+    theta : (e,) float
+        Fold angle per edge (rad; boundary edges ignored).
+
+    Returns
+    -------
+    signs
+        Class name -> ``M`` or ``V``; raises :class:`WorkFailedError` naming the class
+        when it holds both (a star flipped).
+    """
+    interior = tess.topo.interior_edge
+    signs: dict[str, str] = {}
+    for cls, name in enumerate(CLASS_NAMES):
+        sel = interior & (tess.edge_class == cls)
+        if not np.any(sel):
+            continue
+        mountains = int(np.sum(theta[sel] < 0))
+        valleys = int(np.sum(theta[sel] > 0))
+        if mountains and valleys:
+            raise WorkFailedError(
+                f"crease class {name} has {mountains} mountains and {valleys} valleys: a star "
+                "flipped in the solve"
+            )
+        signs[name] = "M" if mountains else "V"
+    return signs
+
+
+def check_solved(tess: Tessellation, solved: ArrayLike) -> None:
+    """Raise :class:`WorkFailedError` when a solved state has a flipped star."""
+    topo = tess.topo
+    theta = np.zeros(len(topo.edges))
+    theta[topo.interior_edge], _ = fold_angles(
+        np.asanyarray(solved, dtype=np.float64), topo.hinge[topo.interior_edge]
+    )
+    crease_class_signs(tess, theta)
 
 
 def outline_segments(

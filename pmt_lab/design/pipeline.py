@@ -24,7 +24,7 @@ import numpy as np
 
 from pmt_lab.design import tessellation as tessellation_mod
 from pmt_lab.design.frames import ShrinkRatios, design_to_lcd, pattern_ratio
-from pmt_lab.design.materials import Materials, Perimeter, Placement, assign
+from pmt_lab.design.materials import Materials, Perimeter, Placement, assign, check_solved
 from pmt_lab.design.printer import DEFAULT_PRINTER, PrinterGrid, printer_grid
 from pmt_lab.design.raster import EndMode, RasterOptions, RasterResult, rasterise
 from pmt_lab.design.solver import SolveResult, SolverOptions, solve
@@ -140,6 +140,7 @@ def _solve_at(
         boundary_chain_ratio=chain if boundary_stars else None,
     )
     result = solve(tess, options)
+    check_solved(tess, result.vertices)  # a flipped star counts as a failed solve
     flat = unfold(result.vertices, tess.topo)
     return tess, result, flat
 
@@ -235,6 +236,9 @@ def _search(
             best = (offset, tess, result, flat, ratio)
         if abs(ratio - goal) <= 0.01 * goal:
             break
+        converged = [r for _, r in mine if np.isfinite(r)]
+        if len(converged) >= 2 and abs(converged[-1] - converged[-2]) < 0.005 * goal:
+            break  # the ratio has reached a plateau in the offset: deeper starts do not help
         if ratio > goal:
             hi = offset
         else:
