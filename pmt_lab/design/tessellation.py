@@ -61,6 +61,11 @@ class TessellationParameters:
     offset
         Initial apex depth behind the surface in units of the mean edge length at the
         vertex (> 0); the solver then sets the depth that makes the star developable.
+    boundary_stars
+        Give boundary target vertices a star. Without them (the full perimeter) the
+        interior edges at a boundary vertex get only the half tuck of their interior
+        end, and the outline consists of surface-polygon edges and gap diagonals only:
+        rigid mountain edges whose flat length equals their 3D length.
     """
 
     shrink: float = 0.2

@@ -98,3 +98,15 @@ def test_parameters_are_range_checked() -> None:
         TessellationParameters(shrink=0.6)
     with pytest.raises(BadInputError, match="offset"):
         TessellationParameters(offset=0.0)
+
+
+def test_without_boundary_stars_the_outline_is_rigid_mountain_edges() -> None:
+    tess = tessellation.build(
+        builtin_target("saddle", rings=2), TessellationParameters(0.45, 0.45, False)
+    )
+    topo = tess.topo
+    assert len(tess.vertices) - len(topo.edges) + len(tess.faces) == 1
+    assert len(boundary_loops(topo)) == 1
+    assert not np.any((tess.vertex_kind == APEX) & topo.boundary_vertex)
+    outline = tess.edge_class[~topo.interior_edge]
+    assert set(outline.tolist()) == {OUTLINE, GAP_DIAGONAL}
