@@ -32,6 +32,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument("--remesh", type=float, metavar="MM", help="subdivide to this edge length")
     parser.add_argument("--shrink", type=float, default=0.45, help="tessellation shrink (0-0.5)")
     parser.add_argument("--apex-offset", type=float, help="fix the apex offset (else searched)")
+    parser.add_argument("--truncate", type=float, default=0.0, help="truncated stars: cap size")
+    parser.add_argument("--twist", type=float, default=0.0, help="truncated stars: twist, degrees")
     parser.add_argument("--rod-width", type=float, default=0.25, help="rod width on the LCD, mm")
     parser.add_argument("--end-mode", choices=("joined", "gapped"), default="joined")
     add_json_option(parser)
@@ -66,6 +68,8 @@ def run(args: argparse.Namespace) -> int:
         apex_offset=args.apex_offset,
         rod_width=args.rod_width,
         end_mode=args.end_mode,
+        truncate=args.truncate,
+        twist_deg=args.twist,
     )
     result = design(target, params, progress)
     out_dir = Path(args.out) if args.out else Path(f"design-{name}")
@@ -78,6 +82,7 @@ def run(args: argparse.Namespace) -> int:
         "printer": params.printer,
         "pattern_size_mm": [w, h],
         "pattern_to_target_ratio": result.pattern_ratio,
+        "budget_ok": result.budget_ok,
         "solver": {
             "iterations": result.solution.iterations,
             "developability_residual_rad": result.solution.developability_residual,

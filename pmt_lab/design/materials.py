@@ -32,7 +32,13 @@ from numpy.typing import ArrayLike
 
 from pmt_lab.design.frames import ShrinkRatios
 from pmt_lab.design.geometry import FloatArray, IntArray, boundary_loops, fold_angles
-from pmt_lab.design.tessellation import APEX, CLASS_NAMES, OUTLINE, Tessellation
+from pmt_lab.design.tessellation import (
+    APEX,
+    CLASS_NAMES,
+    FLAT_CLASSES,
+    OUTLINE,
+    Tessellation,
+)
 from pmt_lab.errors import BadInputError, WorkFailedError
 
 logger = logging.getLogger(__name__)
@@ -175,12 +181,16 @@ def assign(
     interior = topo.interior_edge
     theta = np.zeros(len(topo.edges))
     theta[interior], _ = fold_angles(solved, topo.hinge[interior])
+    flat_edge = np.isin(tess.edge_class, FLAT_CLASSES)
+    theta[flat_edge] = 0.0  # held at 0 by the solve; round-off must not make them M/V
     class_signs = crease_class_signs(tess, theta)
-    assignment = np.where(~interior, "B", np.where(theta < 0, "M", "V")).tolist()
+    assignment = np.where(
+        ~interior, "B", np.where(flat_edge, "F", np.where(theta < 0, "M", "V"))
+    ).tolist()
 
     rods: list[Rod] = []
     full = perimeter == "full"
-    for e in np.flatnonzero(interior & (theta < 0)).tolist():
+    for e in np.flatnonzero(interior & ~flat_edge & (theta < 0)).tolist():
         a, b = topo.edges[e]
         rods.append(Rod(flat[[a, b]], (int(a), int(b))))
     loop = boundary_loops(topo)[0]
@@ -226,6 +236,8 @@ def crease_class_signs(tess: Tessellation, theta: FloatArray) -> dict[str, str]:
     interior = tess.topo.interior_edge
     signs: dict[str, str] = {}
     for cls, name in enumerate(CLASS_NAMES):
+        if cls in FLAT_CLASSES:
+            continue
         sel = interior & (tess.edge_class == cls)
         if not np.any(sel):
             continue

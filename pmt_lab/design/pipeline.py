@@ -71,6 +71,9 @@ class DesignParameters:
         held by developability, so this sets how deeply the boundary tucks fold; the
         partial rod fraction is feasible only above ``s / r`` (0.669 with the paper's
         ratios), and 0.72 gives ``k`` of about 0.15.
+    truncate, twist_deg
+        Truncated interior stars (cap size as a fraction of the edge; 0 = plain star)
+        and the cap's twist, degrees; see :class:`TessellationParameters`.
     """
 
     perimeter: Perimeter = "none"
@@ -85,6 +88,8 @@ class DesignParameters:
     placement: Placement = "ends"
     max_fold_angle_deg: float = 178.0
     boundary_chain_ratio: float = 0.72
+    truncate: float = 0.0
+    twist_deg: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.5 <= self.budget_fill <= 1.0:
@@ -126,6 +131,11 @@ class Design:
         """LCD pattern diagonal over target bounding-box diagonal."""
         return pattern_ratio(self.lcd_size, self.target.diagonal)
 
+    @property
+    def budget_ok(self) -> bool:
+        """The pattern asks for no more material than the membrane gives back (1/s)."""
+        return self.pattern_ratio <= self.parameters.ratios.budget_ratio
+
 
 def _solve_at(
     target: Target, params: DesignParameters, offset: float, chain: float | None
@@ -133,7 +143,10 @@ def _solve_at(
     # the full perimeter drops the boundary stars: the outline is then rigid rod edges
     boundary_stars = params.perimeter != "full"
     tess = tessellation_mod.build(
-        target, TessellationParameters(params.shrink, offset, boundary_stars)
+        target,
+        TessellationParameters(
+            params.shrink, offset, boundary_stars, params.truncate, params.twist_deg
+        ),
     )
     options = SolverOptions(
         max_fold_angle=float(np.radians(params.max_fold_angle_deg)),
@@ -294,6 +307,14 @@ def design(target: Target, params: DesignParameters, progress: Progress | None =
             logger.info("boundary chain ratio not reachable at offset %.3f: apexes free", offset)
             tess, solution, flat = _solve_at(target, params, offset, None)
         trials = [(offset, _ratio(target, flat, params.ratios))]
+        if trials[0][1] > params.ratios.budget_ratio:
+            logger.warning(
+                "apex offset %.3f: pattern/target ratio %.3f exceeds the material budget 1/s = "
+                "%.3f (recorded as budget_ok = false)",
+                offset,
+                trials[0][1],
+                params.ratios.budget_ratio,
+            )
     timings["solve_and_unfold"] = time.perf_counter() - t0
     t1 = time.perf_counter()
     materials = assign(

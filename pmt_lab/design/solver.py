@@ -34,6 +34,7 @@ from pmt_lab.design.geometry import FloatArray, IntArray, corner_angles, fold_an
 from pmt_lab.design.tessellation import (
     APEX,
     FAR_SPOKE,
+    FLAT_CLASSES,
     SURFACE,
     Tessellation,
 )
@@ -43,7 +44,7 @@ from pmt_lab.errors import BadInputError, WorkFailedError
 logger = logging.getLogger(__name__)
 
 #: Expected fold-angle sign of each crease class (FOLD: valley +, mountain -).
-CLASS_SIGN = np.array([-1.0, -1.0, 1.0, -1.0])
+CLASS_SIGN = np.array([-1.0, -1.0, 1.0, -1.0, 1.0, 0.0])
 
 
 @dataclass(frozen=True)
@@ -189,6 +190,21 @@ class Problem:
         self.creases = interior_edges
         self.crease_hinge = topo.hinge[interior_edges]
         self.crease_sign = CLASS_SIGN[tess.edge_class[interior_edges]]
+        # truncated caps stay flat: n - 2 fold-0 rows per n-gon cap make it planar (the
+        # last two and the cap centre's angle sum follow, so they would be redundant rows)
+        spokes = np.flatnonzero(np.isin(tess.edge_class[interior_edges], FLAT_CLASSES))
+        hub = np.where(
+            tess.vertex_kind[self.crease_hinge[spokes, 0]] == APEX,
+            self.crease_hinge[spokes, 0],
+            self.crease_hinge[spokes, 1],
+        )
+        keep = []
+        for centre in np.unique(hub).tolist():
+            mine = spokes[hub == centre]
+            keep.extend(mine[:-2].tolist())
+        self.flat_creases = np.asarray(keep, dtype=np.int64)
+        caps = np.unique(hub)
+        self.interior_vertices = np.setdiff1d(self.interior_vertices, caps)
         # full perimeter: creases at boundary apexes and the boundary apexes themselves
         boundary_apex = topo.boundary_vertex & (tess.vertex_kind == APEX)
         self.boundary_apexes = np.flatnonzero(boundary_apex)
@@ -366,6 +382,9 @@ class Problem:
     def hard(self, x: FloatArray, jacobian: bool = True) -> tuple[FloatArray, sp.csr_matrix | None]:
         """Stack every hard constraint; returns ``C`` and the sparse ``J``."""
         blocks = [self.developability(x, jacobian), self.rigidity(x, jacobian)]
+        if len(self.flat_creases):
+            ids = self.flat_creases
+            blocks.append(self.fold_rows(x, ids, np.zeros(len(ids)), jacobian))
         if self.options.full_perimeter:
             blocks.append(self.collinear(x, jacobian))
             blocks.append(self._angle_sum(x, self.boundary_apexes, np.pi, jacobian))

@@ -18,6 +18,13 @@ Crease classes (they decide mountain/valley, see :mod:`pmt_lab.design.materials`
 ``OUTLINE`` surface-polygon edge, ``NEAR_SPOKE`` apex to a corner at the same target
 vertex, ``FAR_SPOKE`` apex to a corner at the neighbouring vertex, ``GAP_DIAGONAL``
 corner to corner across the gap.
+
+Truncated star (``truncate > 0``, interior vertices only): the apex becomes a flat cap
+whose corners are ``t(v) + truncate * R(w - v)`` for each neighbour w (R: rotation by
+``twist`` about the vertex normal). The tucks hang from the cap corners, a triangle
+``(c(v, x), b(Q, v), c(v, y))`` joins consecutive cap corners below each face Q, and the cap
+is a fan from ``t(v)`` whose spokes (``CAP_SPOKE``) are held flat by the solver;
+``CAP_OUTLINE`` is the cap's rim.
 """
 
 from __future__ import annotations
@@ -41,12 +48,21 @@ from pmt_lab.errors import BadInputError
 logger = logging.getLogger(__name__)
 
 # face kinds
-SURFACE, WALL, DIAGONAL = 0, 1, 2
+SURFACE, WALL, DIAGONAL, CAP_FACE = 0, 1, 2, 3
 # vertex kinds
-CORNER, APEX = 0, 1
+CORNER, APEX, CAP = 0, 1, 2
 # crease classes
-OUTLINE, NEAR_SPOKE, FAR_SPOKE, GAP_DIAGONAL = 0, 1, 2, 3
-CLASS_NAMES = ("outline", "near_spoke", "far_spoke", "gap_diagonal")
+OUTLINE, NEAR_SPOKE, FAR_SPOKE, GAP_DIAGONAL, CAP_OUTLINE, CAP_SPOKE = 0, 1, 2, 3, 4, 5
+CLASS_NAMES = (
+    "outline",
+    "near_spoke",
+    "far_spoke",
+    "gap_diagonal",
+    "cap_outline",
+    "cap_spoke",
+)
+#: Classes that stay flat (triangulation edges of a truncated star's cap).
+FLAT_CLASSES = (CAP_SPOKE,)
 
 
 @dataclass(frozen=True)
@@ -65,18 +81,34 @@ class TessellationParameters:
         Give boundary target vertices a star. Without them (the full perimeter) the
         interior edges at a boundary vertex get only the half tuck of their interior
         end, and the outline consists of surface-polygon edges and gap diagonals only:
+        vertex (> 0); the solver then sets the depth that makes the star developable.
+    boundary_stars
+        Give boundary target vertices a star. Without them (the full perimeter) the
+        interior edges at a boundary vertex get only the half tuck of their interior
+        end, and the outline consists of surface-polygon edges and gap diagonals only:
         rigid mountain edges whose flat length equals their 3D length.
+    truncate
+        Cap size of truncated interior stars as a fraction of the edge (0: plain star,
+        < 0.5).
+    twist_deg
+        Rotation of the cap corners about the vertex normal, degrees (|twist| < 60).
     """
 
     shrink: float = 0.2
     offset: float = 0.6
     boundary_stars: bool = True
+    truncate: float = 0.0
+    twist_deg: float = 0.0
 
     def __post_init__(self) -> None:
         if not 0.0 < self.shrink < 0.5:
             raise BadInputError(f"shrink must be in (0, 0.5), got {self.shrink}")
         if not 0.0 < self.offset <= 3.0:
             raise BadInputError(f"offset must be in (0, 3], got {self.offset}")
+        if not 0.0 <= self.truncate < 0.5:
+            raise BadInputError(f"truncate must be in [0, 0.5), got {self.truncate}")
+        if not -60.0 < self.twist_deg < 60.0:
+            raise BadInputError(f"twist_deg must be in (-60, 60) degrees, got {self.twist_deg}")
 
 
 @dataclass(frozen=True)
@@ -171,22 +203,57 @@ def build(target: Target, parameters: TessellationParameters | None = None) -> T
     normals = vertex_normals(tv, tf)
     apexes = tv - parameters.offset * mean_edge[:, None] * normals
 
-    vertices = np.concatenate([corners.reshape(-1, 3), apexes[has_star]])
-    vertex_kind = np.concatenate(
-        [np.zeros(3 * m, np.int64), np.ones(int(has_star.sum()), np.int64)]
-    )
-    vertex_target = np.concatenate([tf.reshape(-1), np.flatnonzero(has_star)]).astype(np.int64)
-    corner_face = np.concatenate([np.repeat(np.arange(m), 3), -np.ones(int(has_star.sum()))])
+    vertices_list = [corners.reshape(-1, 3), apexes[has_star]]
+    kind_list = [np.zeros(3 * m, np.int64), np.ones(int(has_star.sum()), np.int64)]
+    target_list = [tf.reshape(-1), np.flatnonzero(has_star)]
+    # truncated interior stars: one cap corner per (vertex, neighbour)
+    cap_index: dict[tuple[int, int], int] = {}
+    if parameters.truncate > 0:
+        truncated = has_star & ~ttopo.boundary_vertex
+        twist = np.radians(parameters.twist_deg)
+        caps = []
+        next_id = 3 * m + int(has_star.sum())
+        for a, b in ttopo.edges[interior].tolist():
+            for v, w in ((a, b), (b, a)):
+                if not truncated[v]:
+                    continue
+                axis = -normals[v]
+                d = tv[w] - tv[v]
+                # Rodrigues: rotate d by the twist about the (downward) vertex normal
+                d = (
+                    d * np.cos(twist)
+                    + np.cross(axis, d) * np.sin(twist)
+                    + axis * (axis @ d) * (1.0 - np.cos(twist))
+                )
+                caps.append(apexes[v] + parameters.truncate * d)
+                cap_index[(v, w)] = next_id
+                next_id += 1
+                target_list.append(np.array([v]))
+        if caps:
+            vertices_list.append(np.asarray(caps))
+            kind_list.append(np.full(len(caps), CAP, np.int64))
+    vertices = np.concatenate(vertices_list)
+    vertex_kind = np.concatenate(kind_list)
+    vertex_target = np.concatenate(target_list).astype(np.int64)
+    corner_face = np.concatenate([np.repeat(np.arange(m), 3), -np.ones(len(vertices) - 3 * m)])
 
     faces = [np.arange(3 * m).reshape(m, 3)]
     kinds = [np.full(m, SURFACE)]
     tucks = []
+    # below each face Q at a truncated vertex: the rim triangle and the cap triangle
+    for f, tri in enumerate(tf.tolist()):
+        for k, v in enumerate(tri):
+            x, y = tri[(k + 1) % 3], tri[(k + 2) % 3]
+            if (v, x) in cap_index and (v, y) in cap_index:
+                cx, cy = cap_index[(v, x)], cap_index[(v, y)]
+                tucks.append((cx, corner_pos[(f, v)], cy, WALL))
+                tucks.append((int(apex_index[v]), cx, cy, CAP_FACE))
     for (a, b, _, _), (f0, f1) in zip(
         ttopo.hinge[interior], ttopo.edges_faces[interior], strict=True
     ):
         # face f0 holds a -> b, face f1 holds b -> a
         for v, w, p_face, q_face in ((b, a, f0, f1), (a, b, f1, f0)):
-            t = apex_index[v]
+            t = cap_index.get((int(v), int(w)), int(apex_index[v]))
             if t < 0:
                 continue  # boundary vertex without a star
             bpv = corner_pos[(int(p_face), int(v))]
@@ -235,11 +302,10 @@ def classify_edges(
         ``OUTLINE``, ``NEAR_SPOKE``, ``FAR_SPOKE`` or ``GAP_DIAGONAL``.
     """
     a, b = edges[:, 0], edges[:, 1]
-    apex_a = vertex_kind[a] == APEX
-    apex_b = vertex_kind[b] == APEX
-    if np.any(apex_a & apex_b):
+    ka, kb = vertex_kind[a], vertex_kind[b]
+    if np.any((ka == APEX) & (kb == APEX)):
         raise ValueError("two apexes share an edge: the tessellation is malformed")
-    spoke = apex_a | apex_b
+    spoke = (ka != CORNER) ^ (kb != CORNER)  # apex or cap corner to a surface corner
     same_target_vertex = vertex_target[a] == vertex_target[b]
     same_face = corner_face[a] == corner_face[b]
     cls = np.where(
@@ -247,4 +313,6 @@ def classify_edges(
         np.where(same_target_vertex, NEAR_SPOKE, FAR_SPOKE),
         np.where(same_face, OUTLINE, GAP_DIAGONAL),
     )
+    cls = np.where((ka == CAP) & (kb == CAP), CAP_OUTLINE, cls)
+    cls = np.where(((ka == APEX) & (kb == CAP)) | ((ka == CAP) & (kb == APEX)), CAP_SPOKE, cls)
     return np.asarray(cls, dtype=np.int64)

@@ -149,3 +149,26 @@ def test_cli_rejects_an_unknown_perimeter(capsys: pytest.CaptureFixture[str]) ->
     with pytest.raises(SystemExit) as exc:
         main(["design", "dome", "--perimeter", "half"])
     assert exc.value.code == 2
+
+
+def test_truncated_design_exports_flat_cap_edges(tmp_path: Path) -> None:
+    from pmt_lab.design.pipeline import DesignParameters, design
+    from tests.design.helpers import small_target
+
+    d = design(
+        small_target("saddle"), DesignParameters(truncate=0.2, twist_deg=15.0, apex_offset=0.45)
+    )
+    fold = fold_dict(d)
+    assert validate_fold(fold) == []
+    flat = [a for a in fold["edges_assignment"] if a == "F"]
+    assert flat and all(
+        t == 0
+        for a, t in zip(fold["edges_assignment"], fold["edges_foldAngle"], strict=True)
+        if a == "F"
+    )
+    files = write_all(d, tmp_path)
+    report = json.loads(Path(str(files["report"])).read_text())
+    assert report["parameters"]["truncate"] == 0.2
+    assert report["budget_ok"] == (
+        report["pattern_to_target_ratio"] <= report["budget_ratio_limit"]
+    )

@@ -75,7 +75,11 @@ def _random_problem(seed: int, full: bool) -> tuple[Problem, np.ndarray]:
     vertices[:, 2] = rng.uniform(-0.8, 0.8, size=len(vertices))
     target = Target("random", vertices, faces)
     shrink = float(rng.uniform(0.2, 0.45))
-    tess = tessellation.build(target, TessellationParameters(shrink, float(rng.uniform(0.3, 0.8))))
+    truncate = float(rng.choice([0.0, 0.15, 0.25]))
+    params = TessellationParameters(
+        shrink, float(rng.uniform(0.3, 0.8)), True, truncate, float(rng.uniform(-20, 20))
+    )
+    tess = tessellation.build(target, params)
     problem = Problem(tess, SolverOptions(full_perimeter=full))
     x = problem.normalise(tess.vertices) + rng.normal(scale=0.02, size=tess.vertices.shape)
     # a few active fold-limit rows too
@@ -86,7 +90,7 @@ def _random_problem(seed: int, full: bool) -> tuple[Problem, np.ndarray]:
 @settings(max_examples=8, deadline=None)
 @given(seeds, st.booleans())
 def test_constraint_jacobian_matches_finite_differences(seed: int, full: bool) -> None:
-    """The stacked hard rows (developability, rigidity, fold limits, perimeter)."""
+    """The stacked hard rows (developability, rigidity, flat caps, fold limits, perimeter)."""
     problem, x = _random_problem(seed, full)
     _, jac = problem.hard(x)
     assert jac is not None

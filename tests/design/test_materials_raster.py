@@ -178,7 +178,7 @@ def test_printer_profiles() -> None:
     assert PRINTERS["photon-mono"].pitch == 0.051
     with pytest.raises(BadInputError, match="unknown printer"):
         printer_grid("ender-3")
-    assert set(CLASS_NAMES) == {"outline", "near_spoke", "far_spoke", "gap_diagonal"}
+    assert set(CLASS_NAMES) >= {"outline", "near_spoke", "far_spoke", "gap_diagonal"}
 
 
 def test_full_perimeter_segments_keep_their_length() -> None:

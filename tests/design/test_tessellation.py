@@ -110,3 +110,28 @@ def test_without_boundary_stars_the_outline_is_rigid_mountain_edges() -> None:
     assert not np.any((tess.vertex_kind == APEX) & topo.boundary_vertex)
     outline = tess.edge_class[~topo.interior_edge]
     assert set(outline.tolist()) == {OUTLINE, GAP_DIAGONAL}
+
+
+def test_truncated_twisted_stars() -> None:
+    from pmt_lab.design.solver import solve
+    from pmt_lab.design.tessellation import CAP, CAP_OUTLINE, CAP_SPOKE
+
+    target = builtin_target("saddle", rings=2)
+    tess = tessellation.build(target, TessellationParameters(0.45, 0.45, True, 0.2, 15.0))
+    topo = tess.topo
+    assert len(tess.vertices) - len(topo.edges) + len(tess.faces) == 1
+    assert len(boundary_loops(topo)) == 1
+    interior_apex = np.flatnonzero((tess.vertex_kind == APEX) & ~topo.boundary_vertex)
+    degree = np.bincount(topo.edges.reshape(-1))
+    for v in interior_apex:  # a cap: one spoke per neighbour
+        n_faces = int(np.sum(np.any(target.faces == tess.vertex_target[v], axis=1)))
+        assert degree[v] == n_faces
+    assert np.sum(tess.vertex_kind == CAP) == np.sum(tess.edge_class == CAP_SPOKE)
+    result = solve(tess)
+    assert result.developability_residual < 1e-9
+    theta, _ = fold_angles(result.vertices, topo.hinge[topo.interior_edge])
+    cls = tess.edge_class[topo.interior_edge]
+    assert np.max(np.abs(theta[cls == CAP_SPOKE])) < 1e-9  # caps stay flat
+    assert np.all(theta[cls == CAP_OUTLINE] > 0)  # cap rims are valleys
+    with pytest.raises(BadInputError, match="truncate"):
+        TessellationParameters(truncate=0.6)
