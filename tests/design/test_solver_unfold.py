@@ -87,3 +87,14 @@ def test_fold_angle_limit_is_enforced_as_an_active_set() -> None:
     assert limited.active_limits > 0
     assert np.max(np.abs(theta)) <= limit + 1e-9
     assert limited.developability_residual < 1e-9
+
+
+@pytest.mark.parametrize("shrink", [0.1, 0.25])
+def test_small_shrink_converges_with_fold_limits(shrink: float) -> None:
+    """Narrow gaps close the fins to the 178° limit; the active set must still converge."""
+    tess = tessellation.build(small_target("dome"), TessellationParameters(shrink, 0.6))
+    result = solve(tess)
+    assert result.developability_residual < 1e-9
+    assert result.active_limits > 0
+    flat = unfold(result.vertices, tess.topo)
+    assert flat.disagreement < 1e-9
