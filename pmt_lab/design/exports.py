@@ -155,8 +155,7 @@ def svg_text(design: Design) -> str:
     lo, hi = lcd.min(axis=0), lcd.max(axis=0)
     pad = 8.0
     width, height = hi - lo + 2 * pad
-    width += 0.0
-    height += 6.0
+    height += 6.0  # room for the width dimension below the pattern
 
     def xy(p: np.ndarray) -> str:
         return f"{p[0] - lo[0] + pad:.4f},{hi[1] - p[1] + pad:.4f}"

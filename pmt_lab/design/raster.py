@@ -16,7 +16,7 @@ connected component of the expected width, and rods merge only where they are me
 from __future__ import annotations
 
 import logging
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
@@ -107,7 +107,6 @@ class RasterResult:
     dropped: int = 0
     ring_closed: bool | None = None
     exposed_fraction: float = 0.0
-    checks: dict[str, bool] = field(default_factory=dict)
 
     def image(self) -> Image.Image:
         """The bitmap as a PIL mode-"1" image (white = expose)."""
@@ -399,7 +398,6 @@ def _check(
         expected_components=expected,
         width_px=(w_min, w_max),
         ring_closed=ring_closed,
-        checks={"components": True, "widths": True, "merges": True},
     )
 
 

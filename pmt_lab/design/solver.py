@@ -33,7 +33,6 @@ from scipy.sparse.linalg import splu
 from pmt_lab.design.geometry import FloatArray, IntArray, corner_angles, fold_angles
 from pmt_lab.design.tessellation import (
     APEX,
-    FAR_SPOKE,
     FLAT_CLASSES,
     SURFACE,
     Tessellation,
@@ -614,4 +613,4 @@ def solve(
     return result
 
 
-__all__ = ["CLASS_SIGN", "FAR_SPOKE", "Problem", "SolveResult", "SolverOptions", "solve"]
+__all__ = ["CLASS_SIGN", "Problem", "SolveResult", "SolverOptions", "solve"]

@@ -256,15 +256,13 @@ def builtin_target(name: str, **kwargs: float) -> Target:
     return target
 
 
-def load_target(path: str | Path, rings_hint: int | None = None) -> Target:
+def load_target(path: str | Path) -> Target:
     """Load and validate a mesh file (STL, OBJ, PLY) as a target in mm.
 
     Parameters
     ----------
     path
         Mesh file.
-    rings_hint
-        Unused placeholder for symmetry with the generators.
 
     Returns
     -------
