@@ -37,6 +37,9 @@ def test_fold_validates_and_matches_the_design() -> None:
         if a == "V":
             assert mat == "membrane"
     assert fold["frame_pmt:shrink"]["membrane"] == 0.644
+    # Origami Simulator's importer refuses a FOLD file without these four keys
+    assert {"vertices_coords", "edges_vertices", "edges_assignment", "faces_vertices"} <= set(fold)
+    assert all(len(f) == 3 for f in fold["faces_vertices"])  # already triangulated
     assert len(fold["edges_pmt:rodFraction"]) == len(fold["edges_vertices"])
 
 
