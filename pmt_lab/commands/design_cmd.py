@@ -36,6 +36,16 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument("--twist", type=float, default=0.0, help="truncated stars: twist, degrees")
     parser.add_argument("--rod-width", type=float, default=0.25, help="rod width on the LCD, mm")
     parser.add_argument("--end-mode", choices=("joined", "gapped"), default="joined")
+    parser.add_argument("--end-gap", type=float, default=0.15, help="gapped rod ends: gap, mm")
+    parser.add_argument(
+        "--partial-placement",
+        choices=("ends", "centre"),
+        default="ends",
+        help="partial perimeter: rod pieces at the segment ends or one in its middle",
+    )
+    parser.add_argument(
+        "--budget-fill", type=float, default=0.98, help="aimed pattern ratio as a fraction of 1/s"
+    )
     add_json_option(parser)
     parser.set_defaults(handler=run)
 
@@ -68,6 +78,9 @@ def run(args: argparse.Namespace) -> int:
         apex_offset=args.apex_offset,
         rod_width=args.rod_width,
         end_mode=args.end_mode,
+        end_gap=args.end_gap,
+        placement=args.partial_placement,
+        budget_fill=args.budget_fill,
         truncate=args.truncate,
         twist_deg=args.twist,
     )

@@ -67,6 +67,9 @@ class Rod:
         ``crease`` (a mountain) or ``perimeter``.
     loop
         Tessellation vertices of a closed ring, in order.
+    through
+        Tessellation vertices an open rod passes through (a partial perimeter piece
+        crossing its segment's boundary apex): gapped rods ending there keep clear.
     """
 
     points: FloatArray
@@ -74,6 +77,7 @@ class Rod:
     closed: bool = False
     kind: str = "crease"
     loop: tuple[int, ...] = ()
+    through: tuple[int, ...] = ()
 
     @property
     def length(self) -> float:
@@ -319,16 +323,20 @@ def _partial_rods(seg: Segment, flat: FloatArray, placement: Placement) -> list[
     a, b = seg.vertices[0], seg.vertices[-1]
     length = seg.l1 * seg.k
     if seg.k >= 1.0:
-        return [Rod(chain, (a, b), kind="perimeter")]
+        return [Rod(chain, (a, b), kind="perimeter", through=tuple(seg.vertices[1:-1]))]
+    cum = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(chain, axis=0), axis=1))])
+
+    def piece(start: float, stop: float, ends: tuple[int, int]) -> Rod:
+        inside = tuple(
+            int(v) for v, c in zip(seg.vertices[1:-1], cum[1:-1], strict=True) if start < c < stop
+        )
+        return Rod(_sub_polyline(chain, start, stop), ends, kind="perimeter", through=inside)
+
     if placement == "centre":
         mid = 0.5 * seg.l1
-        piece = _sub_polyline(chain, mid - 0.5 * length, mid + 0.5 * length)
-        return [Rod(piece, (-1, -1), kind="perimeter")]
+        return [piece(mid - 0.5 * length, mid + 0.5 * length, (-1, -1))]
     half = 0.5 * length
-    return [
-        Rod(_sub_polyline(chain, 0.0, half), (a, -1), kind="perimeter"),
-        Rod(_sub_polyline(chain, seg.l1 - half, seg.l1), (-1, b), kind="perimeter"),
-    ]
+    return [piece(0.0, half, (a, -1)), piece(seg.l1 - half, seg.l1, (-1, b))]
 
 
 def rod_area_fraction(rods: list[Rod], width: float, pattern_area: float) -> float:

@@ -179,7 +179,14 @@ def rasterise(
         return np.column_stack([col, row])
 
     flat_px = to_px(np.asanyarray(flat))
-    gaps = _end_gaps(rods, np.asanyarray(flat), width_px, options.end_gap / pitch, options.end_mode)
+    gaps = _end_gaps(
+        rods,
+        np.asanyarray(flat),
+        width_px,
+        options.end_gap / pitch,
+        options.end_mode,
+        scale / pitch,
+    )
     image = Image.new("1", (grid.width_px, grid.height_px), 0)
     draw = ImageDraw.Draw(image)
     rods_px: list[FloatArray] = []
@@ -210,27 +217,44 @@ def rasterise(
 
 
 def _end_gaps(
-    rods: list[Rod], flat: FloatArray, width_px: float, gap_px: float, mode: EndMode
+    rods: list[Rod], flat: FloatArray, width_px: float, gap_px: float, mode: EndMode, mm_px: float
 ) -> list[tuple[float, float]]:
-    """Gap (pixels) at each end of each rod; 0 for joined or free ends."""
-    if mode == "joined":
-        return [(0.0, 0.0)] * len(rods)
+    """Gap (pixels) at each end of each rod.
+
+    Ends at a vertex: the vertex's clearance in gapped mode, 0 in joined mode. Free ends
+    (partial perimeter pieces) near a vertex: pulled back so they keep that vertex's
+    clearance in either mode, since they are not meant to touch the rods there.
+    """
+    # vertices closer together than two rod widths act as one vertex: rods ending at
+    # either must keep clear of each other (boundary corners can be that close)
+    cluster, offset_px = _vertex_clusters(flat, mm_px, 2.0 * width_px + GAP_CLEARANCE_PX)
     # directions of all rods leaving each vertex, to find the narrowest angle there
     leaving: dict[int, list[FloatArray]] = {}
-    for rod in rods:
+    free: dict[tuple[int, int], tuple[int, float]] = {}
+    for i, rod in enumerate(rods):
         if rod.closed:
             # the ring passes through its vertices: both directions count
             n = len(rod.loop)
             for j, v in enumerate(rod.loop):
                 for other in (rod.points[(j + 1) % n], rod.points[j - 1]):
                     d = other - rod.points[j]
-                    leaving.setdefault(v, []).append(d / np.linalg.norm(d))
+                    leaving.setdefault(int(cluster[v]), []).append(d / np.linalg.norm(d))
             continue
+        for v in rod.through:
+            dirs = _through_directions(rod.points, flat[v])
+            leaving.setdefault(int(cluster[v]), []).extend(dirs)
         for end, (here, there) in enumerate(((0, 1), (-1, -2))):
             v = rod.ends[end]
+            d = rod.points[there] - rod.points[here]
+            unit = d / np.linalg.norm(d)
             if v >= 0:
-                d = rod.points[there] - rod.points[here]
-                leaving.setdefault(v, []).append(d / np.linalg.norm(d))
+                leaving.setdefault(int(cluster[v]), []).append(unit)
+                continue
+            dist = np.linalg.norm(flat - rod.points[here], axis=1) * mm_px
+            near = int(np.argmin(dist))
+            if dist[near] < 4.0 * width_px + gap_px and near not in rod.through:
+                free[(i, end)] = (near, float(dist[near]))
+                leaving.setdefault(int(cluster[near]), []).append(unit)
     need: dict[int, float] = {}
     for v, dirs in leaving.items():
         if len(dirs) < 2:
@@ -246,13 +270,58 @@ def _end_gaps(
         clear = GAP_CLEARANCE_PX + 2.0
         g = (0.5 * width_px * np.cos(half) + 0.5 * clear) / np.sin(half)
         need[v] = max(gap_px, float(g))
-    return [
-        (
-            need.get(rod.ends[0], 0.0) if rod.ends[0] >= 0 and not rod.closed else 0.0,
-            need.get(rod.ends[1], 0.0) if rod.ends[1] >= 0 and not rod.closed else 0.0,
-        )
-        for rod in rods
-    ]
+    gaps = []
+    for i, rod in enumerate(rods):
+        pair = []
+        for end in (0, 1):
+            v = rod.ends[end]
+            if rod.closed:
+                pair.append(0.0)
+            elif v >= 0:
+                c = int(cluster[v])
+                pair.append(need.get(c, 0.0) + offset_px[v] if mode == "gapped" else 0.0)
+            elif (i, end) in free:
+                near, dist = free[(i, end)]
+                c = int(cluster[near])
+                pair.append(max(0.0, need[c] + offset_px[near] + 0.5 * width_px - dist))
+            else:
+                pair.append(0.0)
+        gaps.append((pair[0], pair[1]))
+    return gaps
+
+
+def _vertex_clusters(
+    flat: FloatArray, mm_px: float, radius_px: float
+) -> tuple[NDArray[np.int64], FloatArray]:
+    """Cluster vertices closer than ``radius_px``; returns cluster ids and each vertex's
+    distance (pixels) from its cluster's centroid."""
+    import scipy.sparse as sp
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    px = np.asanyarray(flat) * mm_px
+    pairs = cKDTree(px).query_pairs(radius_px, output_type="ndarray")
+    graph = sp.coo_matrix(
+        (np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])) if len(pairs) else ([], ([], [])),
+        shape=(len(px), len(px)),
+    )
+    _, labels = connected_components(graph, directed=False)
+    sums = np.zeros((labels.max() + 1, 2))
+    np.add.at(sums, labels, px)
+    centre = sums / np.bincount(labels)[:, None]
+    offset = np.linalg.norm(px - centre[labels], axis=1)
+    return np.asarray(labels, dtype=np.int64), np.asarray(offset)
+
+
+def _through_directions(points: FloatArray, at: FloatArray) -> list[FloatArray]:
+    """Unit directions from the polyline vertex closest to ``at`` to its neighbours."""
+    j = int(np.argmin(np.linalg.norm(points - at, axis=1)))
+    out = []
+    for k in (j - 1, j + 1):
+        if 0 <= k < len(points):
+            d = points[k] - points[j]
+            out.append(d / np.linalg.norm(d))
+    return out
 
 
 def _trim(pts: FloatArray, start: float, stop: float) -> FloatArray | None:
@@ -328,7 +397,7 @@ def _check(
             rod = rods[i]
             if options.end_mode != "joined" and not rod.closed:
                 continue
-            verts = [v for v in rod.ends if v >= 0]
+            verts = [v for v in rod.ends if v >= 0] + list(rod.through)
             if rod.closed:
                 verts = []
             for v in verts:

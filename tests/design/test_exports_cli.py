@@ -148,6 +148,17 @@ def test_cli_bad_meshes_exit_2(
     assert message in err
 
 
+def test_cli_partial_centre_gapped(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    args = ["design", "gyroid", "--rings", "2", "--perimeter", "partial", "--end-mode", "gapped"]
+    args += ["--partial-placement", "centre", "--out", str(tmp_path), "--json"]
+    assert main(args) == 0
+    payload = json.loads(capsys.readouterr().out)
+    report = json.loads(Path(payload["files"]["report"]).read_text())
+    assert report["parameters"]["partial_placement"] == "centre"
+    assert report["parameters"]["end_mode"] == "gapped"
+    assert report["raster"]["components"] == report["raster"]["expected_components"] > 1
+
+
 def test_cli_rejects_an_unknown_perimeter(capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(SystemExit) as exc:
         main(["design", "dome", "--perimeter", "half"])

@@ -195,9 +195,10 @@ def test_raster_detects_rods_that_merge() -> None:
     d = small_design("dome")
     # two parallel rods one rod width apart: drawn separately (gapped) they must touch
     w = d.parameters.rod_width * d.parameters.ratios.rod
+    x0 = float(d.flat.vertices[:, 0].max()) + 5.0  # clear of the pattern's vertices
     rods = [
-        Rod(np.array([[0.0, 0.0], [5.0, 0.0]]), (-1, -1)),
-        Rod(np.array([[0.0, 0.6 * w], [5.0, 0.6 * w]]), (-1, -1)),
+        Rod(np.array([[x0, 0.0], [x0 + 5.0, 0.0]]), (-1, -1)),
+        Rod(np.array([[x0, 0.6 * w], [x0 + 5.0, 0.6 * w]]), (-1, -1)),
     ]
     with pytest.raises(WorkFailedError, match="merged"):
         rasterise(
