@@ -90,7 +90,7 @@ class RasterResult:
     width_px
         (min, max) measured rod width at rod midpoints, pixels.
     dropped
-        Rods too short to draw after their end gaps.
+        Rods shorter than their width after their end gaps (not drawn).
     ring_closed
         For a closed perimeter ring: it separates the inside from the outside.
     exposed_fraction
@@ -197,7 +197,7 @@ def rasterise(
         if rod.closed:
             pts = np.vstack([pts, pts[:1]])
         else:
-            trimmed = _trim(pts, gaps[i][0], gaps[i][1])
+            trimmed = _trim(pts, gaps[i][0], gaps[i][1], width_px)
             if trimmed is None:
                 dropped += 1
                 continue
@@ -324,11 +324,12 @@ def _through_directions(points: FloatArray, at: FloatArray) -> list[FloatArray]:
     return out
 
 
-def _trim(pts: FloatArray, start: float, stop: float) -> FloatArray | None:
-    """Shorten a polyline by ``start`` / ``stop`` pixels at its ends (None if nothing left)."""
+def _trim(pts: FloatArray, start: float, stop: float, shortest: float) -> FloatArray | None:
+    """Shorten a polyline by ``start`` / ``stop`` pixels at its ends; None when less than
+    ``shortest`` pixels would be left (a rod shorter than its width is only a dot)."""
     seg = np.linalg.norm(np.diff(pts, axis=0), axis=1)
     total = float(seg.sum())
-    if start + stop >= total - 1.0:
+    if total - start - stop < shortest:
         return None
     if start == 0.0 and stop == 0.0:
         return pts
