@@ -17,6 +17,7 @@ from pmt_lab.commands import (
     batches,
     config_cmd,
     db_cmd,
+    design_cmd,
     devices,
     dryrun_cmd,
     measurements,
@@ -36,6 +37,7 @@ Handler = Callable[[argparse.Namespace], int]
 #: Command modules in the order their commands appear in ``--help``.
 COMMAND_MODULES = (
     dryrun_cmd,
+    design_cmd,
     status,
     config_cmd,
     db_cmd,
