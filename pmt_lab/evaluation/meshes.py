@@ -1,0 +1,287 @@
+"""
+meshes.py
+---------
+Import and validation of scans and target meshes (STL, PLY, OBJ).
+
+A scan arrives as a file from the structured-light scanner's software; before any
+number is computed from it, this module makes sure it is a triangle mesh, in mm, without
+NaN vertices or zero-area faces, reduced to its largest connected piece (turntable
+fragments and dust are dropped), and reports what it removed. Every problem a person can
+fix raises `pmt_lab.errors.BadInputError` with a message naming the file and the fault.
+This module never registers, measures or draws.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+from numpy.typing import NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+from pmt_lab.errors import BadInputError
+from pmt_lab.evaluation.tolerances import tol
+
+logger = logging.getLogger(__name__)
+
+#: File types the importer reads, by suffix.
+MESH_SUFFIXES = (".stl", ".ply", ".obj")
+
+
+@dataclass(frozen=True)
+class ImportReport:
+    """What the importer found and changed in one mesh.
+
+    Attributes
+    ----------
+    source : str
+      File name, or ``"<mesh>"`` for a mesh object passed in.
+    vertices_in, faces_in : int
+      Counts as read (STL repeats each corner, so ``vertices_in`` may be 3 × faces).
+    degenerate_faces : int
+      Faces dropped for zero area or a repeated corner.
+    components : int
+      Connected pieces found after cleaning.
+    faces_dropped_components : int
+      Faces in pieces other than the largest, dropped.
+    vertices, faces : int
+      Counts of the mesh that is used.
+    diagonal_mm : float
+      Bounding-box diagonal of the mesh that is used, mm.
+    """
+
+    source: str
+    vertices_in: int
+    faces_in: int
+    degenerate_faces: int
+    components: int
+    faces_dropped_components: int
+    vertices: int
+    faces: int
+    diagonal_mm: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain-JSON form."""
+        return asdict(self)
+
+
+def load_mesh(path: str | Path, role: str = "scan") -> trimesh.Trimesh:
+    """Read a mesh file without changing it.
+
+    Parameters
+    ----------
+    path : str or Path
+      An ``.stl``, ``.ply`` or ``.obj`` file.
+    role : str
+      ``"scan"`` or ``"target"``, used in messages.
+
+    Returns
+    -------
+    mesh : trimesh.Trimesh
+      The raw mesh (vertices not merged, nothing removed).
+
+    Raises
+    ------
+    BadInputError
+      Missing file, unknown suffix, unreadable content, no triangles.
+    """
+    p = Path(path)
+    if not p.exists():
+        raise BadInputError(f"{role} file {p} does not exist")
+    if not p.is_file():
+        raise BadInputError(f"{role} {p} is not a file")
+    suffix = p.suffix.lower()
+    if suffix not in MESH_SUFFIXES:
+        raise BadInputError(
+            f"{role} file {p}: unknown type {suffix or '(none)'}; expected STL, PLY or OBJ"
+        )
+    if p.stat().st_size == 0:
+        raise BadInputError(f"{role} file {p} is empty (0 bytes)")
+    try:
+        loaded = trimesh.load(str(p), file_type=suffix[1:], force="mesh", process=False)
+    except Exception as exc:  # trimesh raises many types for corrupt files
+        raise BadInputError(
+            f"{role} file {p} is not a readable {suffix[1:].upper()} mesh: {exc}"
+        ) from exc
+    if not isinstance(loaded, trimesh.Trimesh):
+        raise BadInputError(f"{role} file {p} holds no triangle mesh")
+    if len(loaded.faces) == 0:
+        kind = "a point cloud" if len(loaded.vertices) else "empty"
+        raise BadInputError(f"{role} file {p} has no triangles ({kind}); a mesh is needed")
+    logger.info(
+        "read %s %s: %d vertices, %d faces", role, p, len(loaded.vertices), len(loaded.faces)
+    )
+    return loaded
+
+
+def clean_mesh(
+    mesh: trimesh.Trimesh, role: str = "scan", source: str = "<mesh>"
+) -> tuple[trimesh.Trimesh, ImportReport]:
+    """Validate a mesh and reduce it to its largest clean connected piece.
+
+    Steps: reject empty meshes and non-finite vertices; merge coincident vertices (STL
+    stores every corner separately); drop faces with a repeated corner or an area below
+    ``tol.face_area``; keep the connected component with the most faces; drop
+    unreferenced vertices.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+      Mesh as read or as built by the caller, mm.
+    role : str
+      ``"scan"`` or ``"target"``, used in messages.
+    source : str
+      Where the mesh came from, used in messages and the report.
+
+    Returns
+    -------
+    cleaned : trimesh.Trimesh
+      A new mesh; the input is not modified.
+    report : ImportReport
+      Counts before and after.
+
+    Raises
+    ------
+    BadInputError
+      Empty mesh, NaN or infinite coordinates, nothing left after cleaning.
+    """
+    vertices = np.asanyarray(mesh.vertices, dtype=np.float64)
+    faces = np.asanyarray(mesh.faces, dtype=np.int64)
+    if len(vertices) == 0 or len(faces) == 0:
+        raise BadInputError(
+            f"{role} {source} is empty: {len(vertices)} vertices, {len(faces)} faces"
+        )
+    if faces.ndim != 2 or faces.shape[1] != 3:
+        raise BadInputError(f"{role} {source}: faces must be triangles, got shape {faces.shape}")
+    if faces.min() < 0 or faces.max() >= len(vertices):
+        raise BadInputError(f"{role} {source}: face indices out of range")
+    bad = ~np.isfinite(vertices).all(axis=1)
+    if bad.any():
+        raise BadInputError(
+            f"{role} {source}: {int(bad.sum())} of {len(vertices)} vertices have NaN or "
+            "infinite coordinates; re-export the mesh from the scanner software"
+        )
+    work = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
+    work.merge_vertices(merge_tex=True, merge_norm=True)
+    v = np.asarray(work.vertices, dtype=np.float64)
+    f = np.asarray(work.faces, dtype=np.int64)
+
+    repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
+    area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)
+    degenerate = repeated | ~(area > tol.face_area)
+    f = f[~degenerate]
+    if len(f) == 0:
+        raise BadInputError(f"{role} {source}: every face has zero area")
+
+    labels, counts = face_components(f, len(v))
+    keep = labels == int(np.argmax(counts))
+    dropped = int(len(f) - keep.sum())
+    f = f[keep]
+    used = np.unique(f)
+    remap = np.full(len(v), -1, dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    v = v[used]
+    f = remap[f]
+    cleaned = trimesh.Trimesh(vertices=v, faces=f, process=False, validate=False)
+    report = ImportReport(
+        source=source,
+        vertices_in=len(vertices),
+        faces_in=len(faces),
+        degenerate_faces=int(degenerate.sum()),
+        components=len(counts),
+        faces_dropped_components=dropped,
+        vertices=len(v),
+        faces=len(f),
+        diagonal_mm=bounding_diagonal(v),
+    )
+    if report.degenerate_faces or dropped:
+        logger.info(
+            "%s %s: dropped %d degenerate faces and %d faces in %d smaller pieces",
+            role,
+            source,
+            report.degenerate_faces,
+            dropped,
+            len(counts) - 1,
+        )
+    return cleaned, report
+
+
+def face_components(
+    faces: NDArray[np.int64], n_vertices: int
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """Connected component of every face (faces sharing a vertex are connected).
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+      Triangles.
+    n_vertices : int
+      Number of vertices the indices refer to.
+
+    Returns
+    -------
+    labels : (m,) int
+      Component index per face.
+    counts : (c,) int
+      Faces per component.
+    """
+    f = np.asanyarray(faces, dtype=np.int64)
+    rows = np.concatenate([f[:, 0], f[:, 1]])
+    cols = np.concatenate([f[:, 1], f[:, 2]])
+    graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n_vertices,) * 2)
+    _, vertex_labels = connected_components(graph, directed=False)
+    labels = np.asarray(vertex_labels, dtype=np.int64)[f[:, 0]]
+    _, compact, counts = np.unique(labels, return_inverse=True, return_counts=True)
+    return compact.astype(np.int64), counts.astype(np.int64)
+
+
+def bounding_diagonal(vertices: NDArray[np.float64]) -> float:
+    """Length of the axis-aligned bounding-box diagonal, mm.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+      Points, mm.
+    """
+    v = np.asanyarray(vertices, dtype=np.float64)
+    return float(np.linalg.norm(v.max(axis=0) - v.min(axis=0)))
+
+
+def check_scale(scan: ImportReport, target: ImportReport) -> None:
+    """Reject a scan whose size cannot be this target's in mm.
+
+    The bounding-box diagonal is orientation dependent, but only by a factor below √3, so
+    a ratio test with a generous band is safe before registration.
+
+    Raises
+    ------
+    BadInputError
+      The scan is sub-millimetre (metres), 1000× or 25.4× off (metres, inches), or
+      otherwise far from the target's size.
+    """
+    s, t = scan.diagonal_mm, target.diagonal_mm
+    if t <= 0.0:
+        raise BadInputError(f"target {target.source} has zero size")
+    ratio = s / t
+    hint = ""
+    if abs(np.log(ratio * 1000.0)) < np.log(3.0) or s < tol.min_scan_diagonal:
+        hint = "; it looks like metres: scale the scan by 1000 (the station works in mm)"
+    elif abs(np.log(ratio * 25.4)) < np.log(1.5):
+        hint = "; it looks like inches: scale the scan by 25.4 (the station works in mm)"
+    if s < tol.min_scan_diagonal or hint:
+        raise BadInputError(
+            f"scan {scan.source} is {s:.4g} mm across (bounding-box diagonal) against "
+            f"{t:.4g} mm for the target{hint}"
+        )
+    r = tol.max_size_ratio
+    if not (1.0 / r <= ratio <= r):
+        raise BadInputError(
+            f"scan {scan.source} is {s:.4g} mm across (bounding-box diagonal), the target "
+            f"{target.source} {t:.4g} mm: a ratio of {ratio:.3g}, outside 1/{r:g}..{r:g}; "
+            "is this a scan of this sample?"
+        )

@@ -1,0 +1,267 @@
+"""
+pipeline.py
+-----------
+`evaluate`: one scan against one target, from meshes (or files) to numbers.
+
+This is the function the CLI's ``evaluate`` command, the protocol's scan step and the
+sample database call; it returns an `EvaluationResult` and writes nothing (see
+`pmt_lab.evaluation.maps.write_outputs` for the files). Steps: import and validate both
+meshes, check the scan's size against the target's, register (principal axes, four
+hypotheses, ICP), optionally check the pose by a global search, measure every scan
+vertex's deviation, place it in the target's edge shells, summarise.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import trimesh
+from numpy.typing import NDArray
+
+from pmt_lab.errors import BadInputError
+from pmt_lab.evaluation.closest import Backend, TriangleIndex
+from pmt_lab.evaluation.deviation import DeviationStats, deviation_stats, signed_deviation
+from pmt_lab.evaluation.meshes import ImportReport, check_scale, clean_mesh, load_mesh
+from pmt_lab.evaluation.registration import (
+    Pose,
+    PoseCheck,
+    Registration,
+    register,
+    verify_pose,
+)
+from pmt_lab.evaluation.shells import (
+    EdgeMetric,
+    Shell,
+    edge_distance_euclidean,
+    edge_distance_geodesic,
+    shell_profile,
+)
+from pmt_lab.evaluation.tolerances import tol
+
+logger = logging.getLogger(__name__)
+
+MeshInput = trimesh.Trimesh | str | Path
+
+
+@dataclass(frozen=True)
+class EvaluationResult:
+    """Everything `evaluate` measured.
+
+    Attributes
+    ----------
+    scan, target : ImportReport
+      What the importer read and dropped.
+    target_mesh : trimesh.Trimesh
+      The cleaned target, mm.
+    scan_mesh : trimesh.Trimesh
+      The cleaned scan moved into the target's frame by the registration, mm.
+    registration : Registration
+      Pose, per-hypothesis scores and iterations.
+    pose_check : PoseCheck or None
+      The global search's verdict when requested.
+    deviation_mm : (n,) float
+      Unsigned deviation per scan vertex, mm.
+    signed_deviation_mm : (n,) float
+      Signed deviation per scan vertex (sign of the target normal side), mm.
+    closest_points : (n, 3) float
+      Closest target point per scan vertex, mm.
+    edge_distance_mm : (n,) float
+      Distance of each closest point from the target's free edge, mm.
+    edge_metric : str
+      ``"euclidean"`` or ``"geodesic"`` (see `pmt_lab.evaluation.shells`).
+    stats : DeviationStats
+      Mean, median, RMS, P95, max in mm and %.
+    shells : tuple of Shell
+      Mean deviation per edge shell.
+    seconds : float
+      Wall time of the evaluation.
+    """
+
+    scan: ImportReport
+    target: ImportReport
+    target_mesh: trimesh.Trimesh = field(repr=False)
+    scan_mesh: trimesh.Trimesh = field(repr=False)
+    registration: Registration
+    pose_check: PoseCheck | None
+    deviation_mm: NDArray[np.float64] = field(repr=False)
+    signed_deviation_mm: NDArray[np.float64] = field(repr=False)
+    closest_points: NDArray[np.float64] = field(repr=False)
+    edge_distance_mm: NDArray[np.float64] = field(repr=False)
+    edge_metric: str
+    stats: DeviationStats
+    shells: tuple[Shell, ...]
+    seconds: float
+
+    @property
+    def diagonal_mm(self) -> float:
+        """Target bounding-box diagonal, mm."""
+        return self.stats.diagonal_mm
+
+    def as_dict(self, files: dict[str, str] | None = None) -> dict[str, Any]:
+        """The ``evaluate`` JSON object of the CLI contract (plus detail keys).
+
+        Parameters
+        ----------
+        files : dict, optional
+          Output files by kind (``ply``, ``png``, …), as written by ``write_outputs``.
+        """
+        s = self.stats
+        return {
+            "diagonal_mm": s.diagonal_mm,
+            "mean_deviation_mm": s.mean_mm,
+            "mean_deviation_pct": s.mean_pct,
+            "max_deviation_mm": s.max_mm,
+            "max_deviation_pct": s.max_pct,
+            "rms_deviation_mm": s.rms_mm,
+            "median_deviation_mm": s.median_mm,
+            "p95_deviation_mm": s.p95_mm,
+            "pose": self.registration.pose.as_dict(),
+            "shells": [
+                {
+                    "from_mm": sh.from_mm,
+                    "to_mm": sh.to_mm,
+                    "n": sh.n,
+                    "mean_deviation_pct": sh.mean_deviation_pct,
+                    "mean_deviation_mm": sh.mean_deviation_mm,
+                }
+                for sh in self.shells
+            ],
+            "files": dict(files or {}),
+            "edge_metric": self.edge_metric,
+            "stats": s.as_dict(),
+            "registration": self.registration.as_dict(),
+            "pose_check": None if self.pose_check is None else self.pose_check.as_dict(),
+            "scan": self.scan.as_dict(),
+            "target": self.target.as_dict(),
+            "seconds": self.seconds,
+        }
+
+
+def prepare(mesh: MeshInput, role: str) -> tuple[trimesh.Trimesh, ImportReport]:
+    """Load (if a path) and clean a scan or target; see `meshes.clean_mesh`."""
+    if isinstance(mesh, trimesh.Trimesh):
+        return clean_mesh(mesh, role=role, source="<mesh>")
+    path = Path(mesh)
+    return clean_mesh(load_mesh(path, role=role), role=role, source=str(path))
+
+
+def evaluate(
+    scan: MeshInput,
+    target: MeshInput,
+    *,
+    verify: bool = False,
+    seed: int = 0,
+    edge_metric: EdgeMetric = "euclidean",
+    backend: Backend = "auto",
+    allow_mismatch: bool = False,
+    pose: Pose | None = None,
+) -> EvaluationResult:
+    """Deviation of a scanned film from its target, as the paper reports it.
+
+    Parameters
+    ----------
+    scan : trimesh.Trimesh or path
+      The scan (STL/PLY/OBJ), mm, in any pose.
+    target : trimesh.Trimesh or path
+      The target surface, mm: a mesh object (e.g. from ``pmt_lab.design``) or a file.
+    verify : bool
+      Also run the independent global pose search (slower; ``--verify-pose``).
+    seed : int
+      Seed of every subsample and of the global search: equal inputs give equal results.
+    edge_metric : {"euclidean", "geodesic"}
+      How the distance from the target's free edge is measured for the shells.
+    backend : {"auto", "numpy", "igl"}
+      Closest-point backend (see `TriangleIndex`).
+    allow_mismatch : bool
+      Report a scan that does not fit the target at all instead of rejecting it.
+    pose : Pose, optional
+      A known scan -> target pose: skip the registration and measure in this pose (for
+      scans already aligned by other means, and for tests with a known answer).
+
+    Returns
+    -------
+    result : EvaluationResult
+
+    Raises
+    ------
+    BadInputError
+      Unreadable, empty or non-finite meshes, a scan in the wrong unit, a scan of
+      something else.
+    """
+    began = time.perf_counter()
+    scan_mesh, scan_report = prepare(scan, "scan")
+    target_mesh, target_report = prepare(target, "target")
+    check_scale(scan_report, target_report)
+    tv = np.asarray(target_mesh.vertices, dtype=np.float64)
+    tf = np.asarray(target_mesh.faces, dtype=np.int64)
+    sv = np.asarray(scan_mesh.vertices, dtype=np.float64)
+    sf = np.asarray(scan_mesh.faces, dtype=np.int64)
+    diagonal = target_report.diagonal_mm
+
+    index = TriangleIndex(tv, tf, backend=backend)
+    logger.info(
+        "registering %d scan vertices to %d target faces (%s backend)",
+        len(sv),
+        len(tf),
+        index.backend,
+    )
+    if pose is None:
+        reg = register(sv, sf, tv, tf, index=index, seed=seed)
+    else:
+        given = float(index.query(pose.apply(sv)).distance.mean())
+        reg = Registration(pose, (), -1, 0, given, 0.0)
+    check = None
+    if verify:
+        logger.info("global pose search (differential evolution) ...")
+        check = verify_pose(sv, tv, index, reg.pose, seed=seed)
+
+    moved = reg.pose.apply(sv)
+    found = index.query(moved)
+    deviation = found.distance
+    signed = signed_deviation(moved, found, index)
+    stats = deviation_stats(deviation, signed, diagonal)
+    if stats.mean_pct > 100.0 * tol.max_mean_deviation_fraction and not allow_mismatch:
+        raise BadInputError(
+            f"scan {scan_report.source} does not match target {target_report.source}: after "
+            f"the best registration the mean deviation is {stats.mean_mm:.3g} mm "
+            f"({stats.mean_pct:.1f} % of the target's {diagonal:.3g} mm diagonal, limit "
+            f"{100.0 * tol.max_mean_deviation_fraction:g} %); is this a scan of this sample?"
+        )
+    if edge_metric == "euclidean":
+        edge = edge_distance_euclidean(target_mesh, found.points)
+    elif edge_metric == "geodesic":
+        edge = edge_distance_geodesic(target_mesh, found.points, found.face)
+    else:
+        raise ValueError(f"edge_metric must be 'euclidean' or 'geodesic', got {edge_metric!r}")
+    shells = shell_profile(edge, deviation, diagonal)
+    aligned = trimesh.Trimesh(moved, sf, process=False, validate=False)
+    seconds = time.perf_counter() - began
+    logger.info(
+        "mean deviation %.3f mm (%.2f %%), max %.3f mm (%.2f %%), %.1f s",
+        stats.mean_mm,
+        stats.mean_pct,
+        stats.max_mm,
+        stats.max_pct,
+        seconds,
+    )
+    return EvaluationResult(
+        scan=scan_report,
+        target=target_report,
+        target_mesh=target_mesh,
+        scan_mesh=aligned,
+        registration=reg,
+        pose_check=check,
+        deviation_mm=deviation,
+        signed_deviation_mm=signed,
+        closest_points=found.points,
+        edge_distance_mm=edge,
+        edge_metric=edge_metric,
+        stats=stats,
+        shells=shells,
+        seconds=seconds,
+    )

@@ -1,0 +1,728 @@
+"""
+registration.py
+---------------
+Rigid alignment of a scan to its target, as the paper does it.
+
+Principal-axis frames of both surfaces give four proper-rotation starting poses (the
+sign ambiguity of the axes, with det = +1: never a reflection, never a scale); rigid
+point-to-point ICP runs from each to convergence on a fixed-seed subsample of scan
+vertices; the converged pose with the lowest mean point-to-surface distance over *all*
+scan vertices wins and is polished by a damped Gauss-Newton step on the point-to-surface
+distance. An independent global search (scipy's differential evolution over the six pose
+parameters) checks the result on request.
+
+Poses map scan coordinates onto target coordinates: ``x_target = R @ x_scan + t``.
+This module never reads files and never changes the meshes it is given.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import differential_evolution, minimize
+from scipy.spatial.transform import Rotation
+
+from pmt_lab.evaluation.closest import TriangleIndex
+from pmt_lab.evaluation.tolerances import tol
+
+logger = logging.getLogger(__name__)
+
+#: The four axis-sign patterns with an even number of flips: proper rotations only.
+SIGN_HYPOTHESES: tuple[tuple[float, float, float], ...] = (
+    (1.0, 1.0, 1.0),
+    (-1.0, -1.0, 1.0),
+    (-1.0, 1.0, -1.0),
+    (1.0, -1.0, -1.0),
+)
+
+
+@dataclass(frozen=True)
+class Pose:
+    """A rigid motion ``x -> R @ x + t`` (mm).
+
+    Attributes
+    ----------
+    rotation : (3, 3) float
+      Proper rotation matrix (det = +1).
+    translation : (3,) float
+      Translation, mm.
+    """
+
+    rotation: NDArray[np.float64]
+    translation: NDArray[np.float64]
+
+    @classmethod
+    def identity(cls) -> Pose:
+        """The pose that changes nothing."""
+        return cls(np.eye(3), np.zeros(3))
+
+    def apply(self, points: ArrayLike) -> NDArray[np.float64]:
+        """Move points: (n, 3) mm -> (n, 3) mm."""
+        p = np.asanyarray(points, dtype=np.float64)
+        return p @ self.rotation.T + self.translation
+
+    def compose(self, first: Pose) -> Pose:
+        """The pose ``self ∘ first`` (apply ``first``, then ``self``)."""
+        return Pose(
+            self.rotation @ first.rotation, self.rotation @ first.translation + self.translation
+        )
+
+    def inverse(self) -> Pose:
+        """The inverse motion."""
+        rt = self.rotation.T
+        return Pose(rt, -rt @ self.translation)
+
+    def matrix(self) -> NDArray[np.float64]:
+        """(4, 4) homogeneous matrix."""
+        m = np.eye(4)
+        m[:3, :3] = self.rotation
+        m[:3, 3] = self.translation
+        return m
+
+    def as_dict(self) -> dict[str, list[Any]]:
+        """Plain-JSON form: ``rotation`` (3 × 3) and ``translation`` (3)."""
+        return {"rotation": self.rotation.tolist(), "translation": self.translation.tolist()}
+
+
+def rotation_angle(rotation: ArrayLike) -> float:
+    """Angle of a rotation matrix, radians in [0, π]."""
+    r = np.asanyarray(rotation, dtype=np.float64)
+    return float(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)))
+
+
+def pose_difference(a: Pose, b: Pose, points: ArrayLike) -> tuple[float, float]:
+    """How far apart two poses are on a set of points.
+
+    Returns
+    -------
+    angle : float
+      Rotation angle of ``a.R @ b.Rᵀ``, radians.
+    displacement : float
+      Distance between the two images of the centroid of ``points``, mm.
+    """
+    c = np.asanyarray(points, dtype=np.float64).mean(axis=0)
+    angle = rotation_angle(a.rotation @ b.rotation.T)
+    return angle, float(np.linalg.norm(a.apply(c[None])[0] - b.apply(c[None])[0]))
+
+
+def surface_moments(
+    vertices: ArrayLike, faces: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64], float]:
+    """Area-weighted centroid and covariance of a triangulated surface.
+
+    Uses the exact moments of each triangle (so vertex density does not bias the frame):
+    ``∫ x dA = A (a + b + c) / 3`` and ``∫ x xᵀ dA = A / 12 (a aᵀ + b bᵀ + c cᵀ + s sᵀ)``
+    with ``s = a + b + c``.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float
+      Mesh vertices, mm.
+    faces : (m, 3) int
+      Triangles.
+
+    Returns
+    -------
+    centroid : (3,) float
+      Area centroid, mm.
+    covariance : (3, 3) float
+      Second central moment per unit area, mm².
+    area : float
+      Total area, mm².
+    """
+    v = np.asanyarray(vertices, dtype=np.float64)
+    f = np.asanyarray(faces, dtype=np.int64)
+    tri = v[f]
+    # Centre first for numerical accuracy.
+    shift = v.mean(axis=0)
+    tri = tri - shift
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    total = float(area.sum())
+    s = tri.sum(axis=1)
+    first = (area[:, None] * s).sum(axis=0) / (3.0 * total)
+    second = np.einsum("m,mki,mkj->ij", area, tri, tri) + np.einsum("m,mi,mj->ij", area, s, s)
+    second /= 12.0 * total
+    covariance = second - np.outer(first, first)
+    return first + shift, covariance, total
+
+
+def principal_frame(
+    vertices: ArrayLike, faces: ArrayLike
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """Principal axes of a surface as a right-handed frame.
+
+    Returns
+    -------
+    centroid : (3,) float
+      Area centroid, mm.
+    axes : (3, 3) float
+      Columns are the principal directions, by decreasing variance; det = +1.
+    variances : (3,) float
+      Variance along each axis, mm².
+    """
+    centroid, cov, _ = surface_moments(vertices, faces)
+    values, vectors = np.linalg.eigh(cov)
+    order = np.argsort(values)[::-1]
+    axes = vectors[:, order]
+    if np.linalg.det(axes) < 0.0:
+        axes[:, 2] *= -1.0
+    return centroid, axes, values[order]
+
+
+def kabsch(source: ArrayLike, target: ArrayLike, weights: ArrayLike | None = None) -> Pose:
+    """Least-squares rigid motion taking ``source`` onto ``target`` (no scale, no mirror).
+
+    Parameters
+    ----------
+    source, target : (n, 3) float
+      Corresponding points, mm.
+    weights : (n,) float, optional
+      Non-negative weights.
+
+    Returns
+    -------
+    pose : Pose
+      Minimises ``Σ w |R s + t - q|²`` over proper rotations (det = +1).
+    """
+    s = np.asanyarray(source, dtype=np.float64)
+    q = np.asanyarray(target, dtype=np.float64)
+    w = np.ones(len(s)) if weights is None else np.asanyarray(weights, dtype=np.float64)
+    w = w / w.sum()
+    cs = w @ s
+    cq = w @ q
+    h = (s - cs).T @ ((q - cq) * w[:, None])
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    return Pose(r, cq - r @ cs)
+
+
+@dataclass(frozen=True)
+class IcpRun:
+    """One ICP run from one starting pose.
+
+    Attributes
+    ----------
+    start : Pose
+      Initial pose.
+    pose : Pose
+      Converged (or last) pose.
+    iterations : int
+      Point-to-point ICP iterations done.
+    converged : bool
+      True if the run met a stopping tolerance before its iteration cap (for a full
+      hypothesis run: the Gauss-Newton polish that follows the point-to-point stage).
+    polish_iterations : int
+      Gauss-Newton (damped point-to-plane) steps after the point-to-point stage.
+    mean_distance_mm : float
+      Mean point-to-surface distance of the ICP subsample at ``pose``, mm.
+    history : tuple of float
+      Mean subsample distance after each iteration, mm.
+    """
+
+    start: Pose
+    pose: Pose
+    iterations: int
+    converged: bool
+    mean_distance_mm: float
+    history: tuple[float, ...] = field(repr=False)
+    polish_iterations: int = 0
+
+
+def icp_point_to_point(
+    points: ArrayLike,
+    index: TriangleIndex,
+    start: Pose,
+    max_iterations: int = tol.icp_max_iterations,
+    relative: float = tol.icp_relative,
+) -> IcpRun:
+    """Rigid point-to-point ICP against the exact closest points of a mesh.
+
+    Each iteration finds the closest target-surface point of every moved scan point and
+    solves the Kabsch problem for the increment. Stops when the mean distance changes by
+    less than ``relative`` (relative), when an increment is below ``tol.icp_rotation`` and
+    ``tol.icp_translation``, or after ``max_iterations``.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+      Scan points (a subsample), scan coordinates, mm.
+    index : TriangleIndex
+      Target mesh.
+    start : Pose
+      Initial pose, scan -> target.
+
+    Returns
+    -------
+    run : IcpRun
+    """
+    p = np.asanyarray(points, dtype=np.float64)
+    pose = start
+    history: list[float] = []
+    previous = np.inf
+    converged = False
+    iterations = 0
+    for iterations in range(1, max_iterations + 1):  # noqa: B007 - reported below
+        moved = pose.apply(p)
+        found = index.query(moved, exact=False)
+        mean = float(found.distance.mean())
+        step = kabsch(moved, found.points)
+        pose = step.compose(pose)
+        history.append(mean)
+        if abs(previous - mean) <= relative * max(mean, 1e-12):
+            converged = True
+            break
+        previous = mean
+    final = float(index.query(pose.apply(p), exact=False).distance.mean())
+    return IcpRun(start, pose, iterations, converged, final, tuple(history))
+
+
+def refine_pose(
+    points: ArrayLike,
+    index: TriangleIndex,
+    start: Pose,
+    max_iterations: int = tol.refine_max_iterations,
+    exact: bool = True,
+) -> tuple[Pose, int, bool, float]:
+    """Polish a pose by damped Gauss-Newton on the squared point-to-surface distance.
+
+    The residual of a point is its distance to the surface; its gradient is the unit
+    vector from the closest point (the face normal for points over a face), so this is
+    point-to-plane ICP with exact re-projection. Levenberg-Marquardt damping
+    ``H + λ tr(H)/6 I`` keeps it stable on a spherical cap, where rotations about the
+    sphere centre leave the residual unchanged; a step is kept only if the RMS distance
+    drops, so the polish can never make the fit worse.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+      Scan points, scan coordinates, mm.
+    index : TriangleIndex
+      Target mesh.
+    start : Pose
+      Pose to polish.
+    max_iterations : int
+      Cap on steps.
+    exact : bool
+      Certified closest points throughout (see `TriangleIndex.query`); the hypothesis
+      stage passes False, the final polish True.
+
+    Returns
+    -------
+    pose : Pose
+      Polished pose.
+    iterations : int
+      Accepted plus rejected steps.
+    converged : bool
+      True if a tolerance was met before ``max_iterations``.
+    rms : float
+      RMS point-to-surface distance at ``pose``, mm.
+    """
+    p = np.asanyarray(points, dtype=np.float64)
+    pose = start
+    lam = 1e-3
+    moved = pose.apply(p)
+    found = index.query(moved, exact=exact)
+    rms = float(np.sqrt(np.mean(found.distance**2)))
+    iterations = 0
+    converged = False
+    for iterations in range(1, max_iterations + 1):  # noqa: B007 - returned
+        centre = moved.mean(axis=0)
+        diff = moved - found.points
+        dist = found.distance
+        unit = np.where(
+            dist[:, None] > 1e-12,
+            diff / np.maximum(dist, 1e-300)[:, None],
+            index.normals[found.face],
+        )
+        arm = moved - centre
+        jac = np.hstack([np.cross(arm, unit), unit])  # d(dist)/d(omega, delta)
+        h = jac.T @ jac
+        g = jac.T @ dist
+        damp = lam * np.trace(h) / 6.0
+        x = np.linalg.solve(h + damp * np.eye(6), -g)
+        inc_r = Rotation.from_rotvec(x[:3]).as_matrix()
+        step = Pose(inc_r, centre + x[3:] - inc_r @ centre)
+        trial = step.compose(pose)
+        trial_moved = trial.apply(p)
+        trial_found = index.query(trial_moved, exact=exact)
+        trial_rms = float(np.sqrt(np.mean(trial_found.distance**2)))
+        if trial_rms <= rms:
+            gain = rms - trial_rms
+            pose, moved, found, rms = trial, trial_moved, trial_found, trial_rms
+            lam = max(lam / 3.0, 1e-9)
+            tiny = np.linalg.norm(x[:3]) < tol.icp_rotation and np.linalg.norm(x[3:]) < (
+                tol.icp_translation
+            )
+            if tiny or gain <= tol.refine_relative * max(rms, 1e-12):
+                converged = True
+                break
+        else:
+            lam *= 10.0
+            if lam > 1e6:
+                # No step lowers the RMS any more: at the minimum to within rounding.
+                converged = True
+                break
+    return pose, iterations, converged, rms
+
+
+@dataclass(frozen=True)
+class Hypothesis:
+    """One sign hypothesis: its start, its ICP run and its score.
+
+    Attributes
+    ----------
+    signs : (3,) float
+      Axis signs, product +1.
+    icp : IcpRun
+      The ICP run from this hypothesis' principal-axis pose.
+    score_mm : float
+      Mean point-to-surface distance of *all* scan vertices at the converged pose, mm; or,
+      when ``score_is_lower_bound``, a proven lower bound of it.
+    score_is_lower_bound : bool
+      True when the hypothesis was shown to lose by a lower bound alone (the exact mean
+      was not needed to rank it).
+    """
+
+    signs: tuple[float, float, float]
+    icp: IcpRun
+    score_mm: float
+    score_is_lower_bound: bool
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain-JSON form."""
+        return {
+            "signs": list(self.signs),
+            "iterations": self.icp.iterations,
+            "polish_iterations": self.icp.polish_iterations,
+            "converged": self.icp.converged,
+            "subsample_mean_mm": self.icp.mean_distance_mm,
+            "score_mm": self.score_mm,
+            "score_is_lower_bound": self.score_is_lower_bound,
+            "pose": self.icp.pose.as_dict(),
+        }
+
+
+@dataclass(frozen=True)
+class Registration:
+    """Result of `register`.
+
+    Attributes
+    ----------
+    pose : Pose
+      Final pose, scan -> target.
+    hypotheses : tuple of Hypothesis
+      All four, in `SIGN_HYPOTHESES` order (empty when the pose was given).
+    winner : int
+      Index of the winning hypothesis (-1 when the pose was given).
+    refine_iterations : int
+      Gauss-Newton polish steps on the winner.
+    mean_distance_mm : float
+      Mean point-to-surface distance of all scan vertices at ``pose``, mm.
+    seconds : float
+      Wall time.
+    """
+
+    pose: Pose
+    hypotheses: tuple[Hypothesis, ...]
+    winner: int
+    refine_iterations: int
+    mean_distance_mm: float
+    seconds: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain-JSON form."""
+        return {
+            "pose": self.pose.as_dict(),
+            "winner": self.winner,
+            "refine_iterations": self.refine_iterations,
+            "mean_distance_mm": self.mean_distance_mm,
+            "seconds": self.seconds,
+            "hypotheses": [h.as_dict() for h in self.hypotheses],
+        }
+
+
+def subsample(n: int, size: int, seed: int) -> NDArray[np.int64]:
+    """A fixed-seed random subset of ``range(n)`` (all of it if ``n <= size``), sorted."""
+    if n <= size:
+        return np.arange(n, dtype=np.int64)
+    rng = np.random.default_rng(seed)
+    return np.sort(rng.choice(n, size=size, replace=False)).astype(np.int64)
+
+
+def register(
+    scan_vertices: ArrayLike,
+    scan_faces: ArrayLike,
+    target_vertices: ArrayLike,
+    target_faces: ArrayLike,
+    index: TriangleIndex | None = None,
+    seed: int = 0,
+    icp_points: int = tol.icp_subsample,
+    refine_points: int = tol.refine_subsample,
+) -> Registration:
+    """Align a scan to its target: principal axes, four hypotheses, ICP, best of four.
+
+    Parameters
+    ----------
+    scan_vertices : (n, 3) float
+      Scan vertices, scan coordinates, mm.
+    scan_faces : (f, 3) int
+      Scan triangles (for the area-weighted principal frame).
+    target_vertices : (v, 3) float
+      Target vertices, mm.
+    target_faces : (m, 3) int
+      Target triangles.
+    index : TriangleIndex, optional
+      Prebuilt index of the target (built if not given).
+    seed : int
+      Seed of the ICP subsample.
+    icp_points, refine_points : int
+      Subsample sizes for the four ICP runs and for the polish of the winner.
+
+    Returns
+    -------
+    registration : Registration
+    """
+    began = time.perf_counter()
+    sv = np.asanyarray(scan_vertices, dtype=np.float64)
+    tv = np.asanyarray(target_vertices, dtype=np.float64)
+    if index is None:
+        index = TriangleIndex(tv, target_faces)
+    cs, us, _ = principal_frame(sv, scan_faces)
+    ct, ut, _ = principal_frame(tv, target_faces)
+    sample = sv[subsample(len(sv), icp_points, seed)]
+
+    runs: list[IcpRun] = []
+    for signs in SIGN_HYPOTHESES:
+        r0 = ut @ np.diag(signs) @ us.T
+        start = Pose(r0, ct - r0 @ cs)
+        coarse = icp_point_to_point(sample, index, start)
+        pose, steps, converged, _ = refine_pose(sample, index, coarse.pose, exact=False)
+        mean = float(index.query(pose.apply(sample), exact=False).distance.mean())
+        run = IcpRun(start, pose, coarse.iterations, converged, mean, coarse.history, steps)
+        logger.info(
+            "hypothesis %s: %d ICP iterations + %d polish steps%s, subsample mean %.4f mm",
+            signs,
+            run.iterations,
+            steps,
+            "" if converged else " (not converged)",
+            mean,
+        )
+        runs.append(run)
+
+    # Score over all scan vertices, best subsample candidate first. A hypothesis whose
+    # *lower bound* already exceeds the best exact score cannot win and is not computed.
+    order = np.argsort([r.mean_distance_mm for r in runs])
+    scores: dict[int, tuple[float, bool]] = {}
+    best_score = np.inf
+    for i in order:
+        moved = runs[i].pose.apply(sv)
+        bound = float(index.lower_bound(moved).mean())
+        if bound > best_score:
+            scores[int(i)] = (bound, True)
+            continue
+        exact = float(index.query(moved).distance.mean())
+        scores[int(i)] = (exact, False)
+        best_score = min(best_score, exact)
+    winner = min(
+        (i for i in scores if not scores[i][1]),
+        key=lambda i: scores[i][0],
+    )
+    hypotheses = tuple(
+        Hypothesis(SIGN_HYPOTHESES[i], runs[i], scores[i][0], scores[i][1])
+        for i in range(len(runs))
+    )
+    refine_sample = sv[subsample(len(sv), refine_points, seed + 1)]
+    pose, refine_iterations, _, _ = refine_pose(refine_sample, index, runs[winner].pose)
+    final = float(index.query(pose.apply(sv)).distance.mean())
+    if final > scores[winner][0]:
+        # The polish lowers the RMS of its subsample; keep it only if the reported
+        # criterion (the mean over all vertices) agrees.
+        pose, final = runs[winner].pose, scores[winner][0]
+    seconds = time.perf_counter() - began
+    logger.info(
+        "registered: hypothesis %d wins, mean %.4f mm after %d polish steps (%.2f s)",
+        winner,
+        final,
+        refine_iterations,
+        seconds,
+    )
+    return Registration(pose, hypotheses, winner, refine_iterations, final, seconds)
+
+
+@dataclass(frozen=True)
+class PoseCheck:
+    """Outcome of the independent global pose search.
+
+    Attributes
+    ----------
+    pose : Pose
+      Best pose found by differential evolution (polished by L-BFGS-B).
+    score_mm : float
+      Mean point-to-surface distance of all scan vertices at ``pose``, mm.
+    icp_score_mm : float
+      The same for the ICP pose, mm.
+    rotation_difference_deg : float
+      Angle between the two rotations, degrees.
+    translation_difference_mm : float
+      Distance between the images of the scan centroid, mm.
+    agrees : bool
+      False when the global search found a pose meaningfully better than ICP's
+      (``tol.verify_score_fraction``): ICP was caught in a local minimum. A search that
+      ends *worse* than ICP is no evidence against it (``same_pose`` is then False).
+    same_pose : bool
+      Whether the two poses coincide within ``tol.verify_rotation`` and
+      ``tol.verify_translation_fraction`` of the diagonal. Equal scores with different
+      poses mean the target has a symmetry (a dome turns freely about its axis).
+    evaluations : int
+      Objective evaluations the search used.
+    seconds : float
+      Wall time.
+    """
+
+    pose: Pose
+    score_mm: float
+    icp_score_mm: float
+    rotation_difference_deg: float
+    translation_difference_mm: float
+    agrees: bool
+    same_pose: bool
+    evaluations: int
+    seconds: float
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain-JSON form."""
+        return {
+            "pose": self.pose.as_dict(),
+            "score_mm": self.score_mm,
+            "icp_score_mm": self.icp_score_mm,
+            "rotation_difference_deg": self.rotation_difference_deg,
+            "translation_difference_mm": self.translation_difference_mm,
+            "agrees": self.agrees,
+            "same_pose": self.same_pose,
+            "evaluations": self.evaluations,
+            "seconds": self.seconds,
+        }
+
+
+def verify_pose(
+    scan_vertices: ArrayLike,
+    target_vertices: ArrayLike,
+    index: TriangleIndex,
+    icp_pose: Pose,
+    seed: int = 0,
+    points: int = 300,
+    maxiter: int = 150,
+    popsize: int = 15,
+) -> PoseCheck:
+    """Global search over the six pose parameters, independent of the ICP.
+
+    Differential evolution searches a rotation vector in [-π, π]³ (every rotation is
+    reachable) and a translation of the scan's centroid within ± a quarter of the
+    target's diagonal around the target's vertex centroid, minimising the mean
+    point-to-surface distance of a fixed scan subsample (the whole population in one
+    vectorised query per generation). The best pose is then polished by Powell's method
+    on a ten times larger subsample. It uses no principal axes and no
+    ICP, so it cannot share their failure modes. Both poses are finally scored on all
+    scan vertices.
+
+    Parameters
+    ----------
+    scan_vertices : (n, 3) float
+      Scan vertices, mm.
+    target_vertices : (v, 3) float
+      Target vertices, mm.
+    index : TriangleIndex
+      Target mesh.
+    icp_pose : Pose
+      The pose to check.
+    seed : int
+      Seed of the subsamples and of the evolution.
+    points, maxiter, popsize : int
+      Subsample size and differential-evolution budget.
+
+    Returns
+    -------
+    check : PoseCheck
+    """
+    began = time.perf_counter()
+    sv = np.asanyarray(scan_vertices, dtype=np.float64)
+    tv = np.asanyarray(target_vertices, dtype=np.float64)
+    coarse = sv[subsample(len(sv), points, seed + 7)]
+    fine = sv[subsample(len(sv), 10 * points, seed + 8)]
+    cs = sv.mean(axis=0)
+    centre = tv.mean(axis=0)
+    diag = float(np.linalg.norm(tv.max(axis=0) - tv.min(axis=0)))
+    reach = diag / 4.0
+    evaluations = 0
+
+    def pose_of(x: NDArray[np.float64]) -> Pose:
+        r = Rotation.from_rotvec(x[:3]).as_matrix()
+        return Pose(r, centre + x[3:] - r @ cs)
+
+    def population(x: NDArray[np.float64]) -> NDArray[np.float64]:
+        # Vectorised over the population: x is (6, S); one closest-point query for all.
+        nonlocal evaluations
+        xs = np.atleast_2d(np.asarray(x, dtype=np.float64).T)
+        evaluations += len(xs)
+        rots = Rotation.from_rotvec(xs[:, :3]).as_matrix()  # (S, 3, 3)
+        moved = np.einsum("sij,nj->sni", rots, coarse - cs) + (centre + xs[:, 3:])[:, None]
+        d = index.query(moved.reshape(-1, 3), exact=False).distance
+        return np.asarray(d.reshape(len(xs), len(coarse)).mean(axis=1), dtype=np.float64)
+
+    def surface(x: NDArray[np.float64]) -> float:
+        nonlocal evaluations
+        evaluations += 1
+        return float(index.query(pose_of(x).apply(fine), exact=False).distance.mean())
+
+    bounds = [(-np.pi, np.pi)] * 3 + [(-reach, reach)] * 3
+    found = differential_evolution(
+        population,
+        bounds,
+        seed=seed,
+        maxiter=maxiter,
+        popsize=popsize,
+        tol=1e-10,
+        polish=False,
+        init="sobol",
+        vectorized=True,
+        updating="deferred",
+        strategy="rand1bin",
+        mutation=(0.5, 1.0),
+        recombination=0.5,
+    )
+    polished = minimize(
+        surface,
+        np.asarray(found.x, dtype=np.float64),
+        method="Powell",
+        options={"xtol": 1e-6, "ftol": 1e-9, "maxfev": 1500},
+    )
+    pose = pose_of(np.asarray(polished.x, dtype=np.float64))
+    score = float(index.query(pose.apply(sv)).distance.mean())
+    icp_score = float(index.query(icp_pose.apply(sv)).distance.mean())
+    angle, shift = pose_difference(pose, icp_pose, sv)
+    agrees = score >= icp_score * (1.0 - tol.verify_score_fraction)
+    same = angle <= tol.verify_rotation and shift <= tol.verify_translation_fraction * diag
+    seconds = time.perf_counter() - began
+    if not agrees:
+        logger.warning(
+            "global pose search found a better pose than ICP: %.4f mm against %.4f mm",
+            score,
+            icp_score,
+        )
+    elif not same:
+        logger.info(
+            "global pose search ended %.2f° / %.3f mm from ICP at %.4f mm (ICP %.4f mm)",
+            np.degrees(angle),
+            shift,
+            score,
+            icp_score,
+        )
+    return PoseCheck(
+        pose, score, icp_score, float(np.degrees(angle)), shift, agrees, same, evaluations, seconds
+    )

@@ -1,0 +1,277 @@
+"""
+shells.py
+---------
+Distance from the target's free edge and the mean deviation in edge shells.
+
+The paper reports the mean deviation in 2 mm shells of distance from the target's free
+edge: how well the rim, where the perimeter treatment acts, holds its shape compared
+with the interior. Each scan vertex is placed at its closest point on the target; the
+edge distance is measured there, from that point to the target's boundary.
+
+Two measures are offered. ``"euclidean"`` (the default) is the exact straight-line
+distance in 3D from the closest target point to the nearest boundary segment.
+``"geodesic"`` is the distance along the target surface, approximated by multi-source
+Dijkstra over the mesh edges from the boundary vertices and interpolated linearly inside
+each face; edge paths zig-zag, so it over-estimates the true geodesic by a few percent on
+coarse meshes. On gently curved films (dome, saddle) the two agree closely near the rim;
+on a curling patch (gyroid) only the geodesic follows the film.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass
+from typing import Any, Literal
+
+import numpy as np
+import trimesh
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import dijkstra
+from scipy.spatial import cKDTree
+
+from pmt_lab.evaluation.tolerances import tol
+
+logger = logging.getLogger(__name__)
+
+EdgeMetric = Literal["euclidean", "geodesic"]
+
+
+def boundary_edges(faces: ArrayLike) -> NDArray[np.int64]:
+    """Edges used by exactly one face: the free edge of an open sheet.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+      Triangles.
+
+    Returns
+    -------
+    edges : (b, 2) int
+      Vertex index pairs, each sorted.
+    """
+    f = np.asanyarray(faces, dtype=np.int64)
+    edges = np.sort(np.vstack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
+    unique, counts = np.unique(edges, axis=0, return_counts=True)
+    return np.asarray(unique[counts == 1], dtype=np.int64)
+
+
+def distance_to_segments(
+    points: ArrayLike, starts: ArrayLike, ends: ArrayLike
+) -> NDArray[np.float64]:
+    """Exact distance from each point to the nearest of a set of segments.
+
+    A KD-tree over segment midpoints proposes candidates; as for faces, a segment not
+    examined is at least ``|p - m_k| - L/2`` away (``L`` the longest segment), so the
+    search widens until that bound certifies the answer.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+      Query points, mm.
+    starts, ends : (s, 3) float
+      Segment end points, mm.
+
+    Returns
+    -------
+    distance : (n,) float
+      Distance to the nearest segment, mm.
+    """
+    p = np.asanyarray(points, dtype=np.float64)
+    a = np.asanyarray(starts, dtype=np.float64)
+    b = np.asanyarray(ends, dtype=np.float64)
+    if len(a) == 0:
+        raise ValueError("no segments")
+    mid = (a + b) / 2.0
+    half = float(np.linalg.norm(b - a, axis=1).max()) / 2.0
+    tree = cKDTree(mid)
+    out = np.full(len(p), np.inf)
+    todo = np.arange(len(p))
+    k = 8
+    while len(todo):
+        k = min(k, len(a))
+        dm, idx = tree.query(p[todo], k=k)
+        dm = np.asarray(dm, dtype=np.float64).reshape(len(todo), k)
+        idx = np.asarray(idx, dtype=np.int64).reshape(len(todo), k)
+        q = p[todo][:, None, :]
+        sa, ab = a[idx], b[idx] - a[idx]
+        length2 = np.einsum("ijk,ijk->ij", ab, ab)
+        t = np.clip(
+            np.einsum("ijk,ijk->ij", q - sa, ab) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0
+        )
+        d = np.linalg.norm(q - (sa + t[..., None] * ab), axis=2).min(axis=1)
+        done = (k == len(a)) | (d <= dm[:, -1] - half)
+        out[todo[done]] = d[done]
+        todo = todo[~done]
+        k *= 8
+    return out
+
+
+def edge_distance_euclidean(
+    target: trimesh.Trimesh, points_on_target: ArrayLike
+) -> NDArray[np.float64]:
+    """Straight-line distance from points on the target to its free edge, mm.
+
+    Parameters
+    ----------
+    target : trimesh.Trimesh
+      Target mesh (an open sheet), mm.
+    points_on_target : (n, 3) float
+      Points on the target surface (the closest points of the scan vertices), mm.
+
+    Returns
+    -------
+    distance : (n,) float
+      Distance to the nearest boundary segment, mm.
+    """
+    v = np.asanyarray(target.vertices, dtype=np.float64)
+    edges = boundary_edges(target.faces)
+    if len(edges) == 0:
+        raise ValueError("the target has no free edge (it is closed)")
+    return distance_to_segments(points_on_target, v[edges[:, 0]], v[edges[:, 1]])
+
+
+def edge_distance_geodesic(
+    target: trimesh.Trimesh, points_on_target: ArrayLike, faces: ArrayLike
+) -> NDArray[np.float64]:
+    """Along-the-surface distance from points on the target to its free edge, mm.
+
+    Multi-source Dijkstra over the edge graph from every boundary vertex, then linear
+    interpolation of the vertex distances with the barycentric coordinates of each point
+    in its face.
+
+    Parameters
+    ----------
+    target : trimesh.Trimesh
+      Target mesh, mm.
+    points_on_target : (n, 3) float
+      Points on the target, mm.
+    faces : (n,) int
+      The face each point lies on.
+
+    Returns
+    -------
+    distance : (n,) float
+      Graph-geodesic distance to the free edge, mm.
+    """
+    v = np.asanyarray(target.vertices, dtype=np.float64)
+    f = np.asanyarray(target.faces, dtype=np.int64)
+    boundary = np.unique(boundary_edges(f))
+    if len(boundary) == 0:
+        raise ValueError("the target has no free edge (it is closed)")
+    e = np.unique(np.sort(np.vstack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1), axis=0)
+    w = np.linalg.norm(v[e[:, 0]] - v[e[:, 1]], axis=1)
+    graph = coo_matrix((w, (e[:, 0], e[:, 1])), shape=(len(v), len(v))).tocsr()
+    vertex_d = np.asarray(
+        dijkstra(graph, directed=False, indices=boundary, min_only=True), dtype=np.float64
+    )
+    corners = f[np.asanyarray(faces, dtype=np.int64)]
+    bary = barycentric(v[corners], np.asanyarray(points_on_target, dtype=np.float64))
+    return np.asarray(np.einsum("ij,ij->i", bary, vertex_d[corners]), dtype=np.float64)
+
+
+def barycentric(triangles: ArrayLike, points: ArrayLike) -> NDArray[np.float64]:
+    """Barycentric coordinates of points in their triangles, clipped to the triangle.
+
+    Parameters
+    ----------
+    triangles : (n, 3, 3) float
+      Corners A, B, C, mm.
+    points : (n, 3) float
+      Points (on or near the triangles), mm.
+
+    Returns
+    -------
+    weights : (n, 3) float
+      Non-negative weights of A, B, C summing to 1.
+    """
+    tri = np.asanyarray(triangles, dtype=np.float64)
+    p = np.asanyarray(points, dtype=np.float64)
+    ab = tri[:, 1] - tri[:, 0]
+    ac = tri[:, 2] - tri[:, 0]
+    ap = p - tri[:, 0]
+    d00 = np.einsum("ij,ij->i", ab, ab)
+    d01 = np.einsum("ij,ij->i", ab, ac)
+    d11 = np.einsum("ij,ij->i", ac, ac)
+    d20 = np.einsum("ij,ij->i", ap, ab)
+    d21 = np.einsum("ij,ij->i", ap, ac)
+    det = d00 * d11 - d01 * d01
+    safe = np.where(det > 0.0, det, 1.0)
+    v = np.where(det > 0.0, (d11 * d20 - d01 * d21) / safe, 0.0)
+    w = np.where(det > 0.0, (d00 * d21 - d01 * d20) / safe, 0.0)
+    out = np.clip(np.column_stack([1.0 - v - w, v, w]), 0.0, 1.0)
+    return np.asarray(out / out.sum(axis=1, keepdims=True), dtype=np.float64)
+
+
+@dataclass(frozen=True)
+class Shell:
+    """Deviation statistics of the scan vertices in one edge shell.
+
+    Attributes
+    ----------
+    from_mm, to_mm : float
+      Shell bounds, edge distance in mm: ``from_mm <= d < to_mm``.
+    n : int
+      Scan vertices in the shell.
+    mean_deviation_mm : float or None
+      Mean unsigned deviation, mm (None when the shell is empty).
+    mean_deviation_pct : float or None
+      The same in % of the target's bounding-box diagonal.
+    """
+
+    from_mm: float
+    to_mm: float
+    n: int
+    mean_deviation_mm: float | None
+    mean_deviation_pct: float | None
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain-JSON form."""
+        return asdict(self)
+
+
+def shell_profile(
+    edge_distance: ArrayLike,
+    deviation: ArrayLike,
+    diagonal: float,
+    width: float = tol.shell_width,
+) -> tuple[Shell, ...]:
+    """Mean deviation in shells of edge distance ``[0, w), [w, 2w), …``.
+
+    Parameters
+    ----------
+    edge_distance : (n,) float
+      Distance of each scan vertex's closest target point from the free edge, mm.
+    deviation : (n,) float
+      Unsigned deviation of each scan vertex, mm.
+    diagonal : float
+      Target bounding-box diagonal, mm (for the percentages).
+    width : float
+      Shell width, mm.
+
+    Returns
+    -------
+    shells : tuple of Shell
+      From the rim inwards up to the innermost occupied shell; empty shells in between
+      are kept (``n = 0``) so the profile's x axis has no gaps.
+    """
+    d = np.asanyarray(edge_distance, dtype=np.float64)
+    dev = np.asanyarray(deviation, dtype=np.float64)
+    if len(d) == 0:
+        return ()
+    k = np.floor(np.maximum(d, 0.0) / width).astype(np.int64)
+    counts = np.bincount(k)
+    sums = np.bincount(k, weights=dev)
+    shells = []
+    for i, (n, s) in enumerate(zip(counts, sums, strict=True)):
+        mean = float(s / n) if n else None
+        shells.append(
+            Shell(
+                from_mm=i * width,
+                to_mm=(i + 1) * width,
+                n=int(n),
+                mean_deviation_mm=mean,
+                mean_deviation_pct=None if mean is None else 100.0 * mean / diagonal,
+            )
+        )
+    return tuple(shells)

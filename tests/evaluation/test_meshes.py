@@ -1,0 +1,132 @@
+"""Import and validation: every bad scan gets its own message."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+import trimesh
+
+from pmt_lab.errors import BadInputError
+from pmt_lab.evaluation import evaluate, synthetic
+from pmt_lab.evaluation.meshes import check_scale, clean_mesh, load_mesh
+
+
+def _write(mesh: trimesh.Trimesh, path: Path) -> Path:
+    mesh.export(str(path))
+    return path
+
+
+def test_stl_ply_obj_round_trip(tmp_path: Path) -> None:
+    dome = synthetic.spherical_cap(spacing=2.0)
+    for suffix in (".stl", ".ply", ".obj"):
+        raw = load_mesh(_write(dome, tmp_path / f"dome{suffix}"))
+        cleaned, report = clean_mesh(raw, source=suffix)
+        assert report.faces == len(dome.faces)
+        assert report.vertices == len(dome.vertices)  # STL corners merged back
+        assert report.components == 1
+        assert report.diagonal_mm == pytest.approx(np.linalg.norm(dome.extents))
+
+
+def test_missing_file(tmp_path: Path) -> None:
+    with pytest.raises(BadInputError, match="does not exist"):
+        load_mesh(tmp_path / "nope.stl")
+
+
+def test_unknown_suffix(tmp_path: Path) -> None:
+    path = tmp_path / "scan.xyz"
+    path.write_text("1 2 3\n")
+    with pytest.raises(BadInputError, match="unknown type .xyz; expected STL, PLY or OBJ"):
+        load_mesh(path)
+
+
+def test_empty_file(tmp_path: Path) -> None:
+    path = tmp_path / "scan.stl"
+    path.write_bytes(b"")
+    with pytest.raises(BadInputError, match="empty"):
+        load_mesh(path)
+
+
+def test_not_a_mesh_file(tmp_path: Path) -> None:
+    path = tmp_path / "scan.ply"
+    path.write_text("this is a lab notebook, not a mesh\n")
+    with pytest.raises(BadInputError, match="not a readable PLY mesh|no triangles"):
+        load_mesh(path)
+
+
+def test_point_cloud_is_not_a_mesh(tmp_path: Path) -> None:
+    cloud = trimesh.PointCloud(np.random.default_rng(0).random((50, 3)))  # type: ignore[no-untyped-call]
+    path = tmp_path / "cloud.ply"
+    cloud.export(str(path))  # type: ignore[no-untyped-call]
+    with pytest.raises(BadInputError, match="no triangles|holds no triangle mesh"):
+        load_mesh(path)
+
+
+def test_empty_mesh_object() -> None:
+    with pytest.raises(BadInputError, match="is empty"):
+        clean_mesh(trimesh.Trimesh(np.zeros((0, 3)), np.zeros((0, 3), dtype=int)))
+
+
+def test_nan_vertices() -> None:
+    dome = synthetic.spherical_cap(spacing=2.0)
+    v = np.array(dome.vertices)
+    v[[3, 7], 1] = np.nan
+    with pytest.raises(BadInputError, match="2 of .* vertices have NaN or infinite"):
+        clean_mesh(trimesh.Trimesh(v, dome.faces, process=False))
+
+
+def test_degenerate_faces_and_fragments_are_dropped_and_counted() -> None:
+    dome = synthetic.spherical_cap(spacing=2.0)
+    dust = trimesh.creation.box(extents=(0.5, 0.5, 0.5))
+    dust.apply_translation((100.0, 0.0, 0.0))
+    v = np.vstack([dome.vertices, dust.vertices])
+    f = np.vstack([dome.faces, dust.faces + len(dome.vertices), [[0, 0, 1], [1, 2, 1]]])
+    cleaned, report = clean_mesh(trimesh.Trimesh(v, f, process=False))
+    assert report.degenerate_faces == 2
+    assert report.components == 2
+    assert report.faces_dropped_components == len(dust.faces)
+    assert report.faces == len(dome.faces)
+    assert len(cleaned.vertices) == len(dome.vertices)
+
+
+def _reports(scale: float):
+    dome = synthetic.spherical_cap(spacing=2.0)
+    _, target = clean_mesh(dome, role="target", source="dome")
+    scan_mesh = dome.copy()
+    scan_mesh.apply_scale(scale)  # type: ignore[no-untyped-call]
+    _, scan = clean_mesh(scan_mesh, source="scan.stl")
+    return scan, target
+
+
+def test_metres_instead_of_mm() -> None:
+    scan, target = _reports(0.001)
+    with pytest.raises(BadInputError, match="looks like metres: scale the scan by 1000"):
+        check_scale(scan, target)
+
+
+def test_inches_instead_of_mm() -> None:
+    scan, target = _reports(1.0 / 25.4)
+    with pytest.raises(BadInputError, match="looks like inches"):
+        check_scale(scan, target)
+
+
+def test_far_too_big() -> None:
+    scan, target = _reports(4.0)
+    with pytest.raises(BadInputError, match="outside 1/2.5..2.5; is this a scan of this sample"):
+        check_scale(scan, target)
+
+
+def test_right_size_passes() -> None:
+    scan, target = _reports(1.03)
+    check_scale(scan, target)
+
+
+def test_scan_of_something_else_entirely() -> None:
+    """A ball of the dome's size (a calibration sphere, say) is rejected unless allowed."""
+    dome = synthetic.spherical_cap(spacing=1.5)
+    ball = trimesh.creation.icosphere(subdivisions=3, radius=25.0)
+    with pytest.raises(BadInputError, match="does not match target"):
+        evaluate(ball, dome, backend="numpy")
+    result = evaluate(ball, dome, backend="numpy", allow_mismatch=True)
+    assert result.stats.mean_pct > 10.0
