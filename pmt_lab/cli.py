@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from pmt_lab import __version__
-from pmt_lab.commands import config_cmd, status
+from pmt_lab.commands import config_cmd, evaluate_cmd, status
 from pmt_lab.errors import PmtLabError
 
 logger = logging.getLogger(__name__)
@@ -21,7 +21,7 @@ logger = logging.getLogger(__name__)
 Handler = Callable[[argparse.Namespace], int]
 
 #: Command modules in the order their commands appear in ``--help``.
-COMMAND_MODULES = (status, config_cmd)
+COMMAND_MODULES = (status, config_cmd, evaluate_cmd)
 
 
 class _Parser(argparse.ArgumentParser):

@@ -24,7 +24,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import differential_evolution, minimize
+from scipy.optimize import differential_evolution, least_squares
 from scipy.spatial.transform import Rotation
 
 from pmt_lab.evaluation.closest import TriangleIndex
@@ -538,7 +538,9 @@ def register(
         for i in range(len(runs))
     )
     refine_sample = sv[subsample(len(sv), refine_points, seed + 1)]
-    pose, refine_iterations, _, _ = refine_pose(refine_sample, index, runs[winner].pose)
+    pose, refine_iterations, _, _ = refine_pose(
+        refine_sample, index, runs[winner].pose, max_iterations=tol.final_refine_max_iterations
+    )
     final = float(index.query(pose.apply(sv)).distance.mean())
     if final > scores[winner][0]:
         # The polish lowers the RMS of its subsample; keep it only if the reported
@@ -616,8 +618,8 @@ def verify_pose(
     index: TriangleIndex,
     icp_pose: Pose,
     seed: int = 0,
-    points: int = 300,
-    maxiter: int = 150,
+    points: int = 200,
+    maxiter: int = 100,
     popsize: int = 15,
 ) -> PoseCheck:
     """Global search over the six pose parameters, independent of the ICP.
@@ -626,8 +628,9 @@ def verify_pose(
     reachable) and a translation of the scan's centroid within ± a quarter of the
     target's diagonal around the target's vertex centroid, minimising the mean
     point-to-surface distance of a fixed scan subsample (the whole population in one
-    vectorised query per generation). The best pose is then polished by Powell's method
-    on a ten times larger subsample. It uses no principal axes and no
+    vectorised query per generation). The best pose is then polished by scipy's
+    trust-region least squares (finite-difference Jacobian) on the point-to-surface
+    distances of a five times larger subsample. It uses no principal axes and no
     ICP, so it cannot share their failure modes. Both poses are finally scored on all
     scan vertices.
 
@@ -654,7 +657,7 @@ def verify_pose(
     sv = np.asanyarray(scan_vertices, dtype=np.float64)
     tv = np.asanyarray(target_vertices, dtype=np.float64)
     coarse = sv[subsample(len(sv), points, seed + 7)]
-    fine = sv[subsample(len(sv), 10 * points, seed + 8)]
+    fine = sv[subsample(len(sv), 5 * points, seed + 8)]
     cs = sv.mean(axis=0)
     centre = tv.mean(axis=0)
     diag = float(np.linalg.norm(tv.max(axis=0) - tv.min(axis=0)))
@@ -675,10 +678,10 @@ def verify_pose(
         d = index.query(moved.reshape(-1, 3), exact=False).distance
         return np.asarray(d.reshape(len(xs), len(coarse)).mean(axis=1), dtype=np.float64)
 
-    def surface(x: NDArray[np.float64]) -> float:
+    def residuals(x: NDArray[np.float64]) -> NDArray[np.float64]:
         nonlocal evaluations
         evaluations += 1
-        return float(index.query(pose_of(x).apply(fine), exact=False).distance.mean())
+        return index.query(pose_of(x).apply(fine), exact=False).distance
 
     bounds = [(-np.pi, np.pi)] * 3 + [(-reach, reach)] * 3
     found = differential_evolution(
@@ -696,11 +699,15 @@ def verify_pose(
         mutation=(0.5, 1.0),
         recombination=0.5,
     )
-    polished = minimize(
-        surface,
+    polished = least_squares(
+        residuals,
         np.asarray(found.x, dtype=np.float64),
-        method="Powell",
-        options={"xtol": 1e-6, "ftol": 1e-9, "maxfev": 1500},
+        method="trf",
+        x_scale="jac",
+        diff_step=1e-7,
+        xtol=1e-10,
+        ftol=1e-10,
+        max_nfev=200,
     )
     pose = pose_of(np.asarray(polished.x, dtype=np.float64))
     score = float(index.query(pose.apply(sv)).distance.mean())

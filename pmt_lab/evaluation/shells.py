@@ -12,9 +12,11 @@ Two measures are offered. ``"euclidean"`` (the default) is the exact straight-li
 distance in 3D from the closest target point to the nearest boundary segment.
 ``"geodesic"`` is the distance along the target surface, approximated by multi-source
 Dijkstra over the mesh edges from the boundary vertices and interpolated linearly inside
-each face; edge paths zig-zag, so it over-estimates the true geodesic by a few percent on
-coarse meshes. On gently curved films (dome, saddle) the two agree closely near the rim;
-on a curling patch (gyroid) only the geodesic follows the film.
+each face; edge paths zig-zag, so it is longer than the true geodesic, typically by
+~2 % and by up to ~9 % in unlucky directions (measured on a ring-triangulated cap in the
+tests); linear interpolation can also fall slightly short near a maximum of the
+distance, e.g. a dome's apex. On gently curved films (dome, saddle) the two agree
+closely near the rim; on a curling patch (gyroid) only the geodesic follows the film.
 """
 
 from __future__ import annotations

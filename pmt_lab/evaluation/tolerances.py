@@ -32,11 +32,13 @@ class Tolerances:
     #: ... or lowers the RMS distance by less than this fraction ...
     refine_relative: float = 1e-9
     #: ... or after this many steps.
-    refine_max_iterations: int = 40
+    refine_max_iterations: int = 25
     #: Scan vertices used by ICP (a fixed-seed random subsample; all if fewer).
-    icp_subsample: int = 5000
-    #: Vertices used by the refinement of the winning pose.
+    icp_subsample: int = 2000
+    #: Vertices used by the refinement of the winning pose, and its step cap (the winner
+    #: gets more steps than the four hypotheses: it is the pose that is reported).
     refine_subsample: int = 30000
+    final_refine_max_iterations: int = 80
     #: A scan whose bounding-box diagonal is below this (mm) is almost surely in metres.
     min_scan_diagonal: float = 1.0
     #: Scan / target diagonal ratio outside [1/r, r] is rejected as not this target.

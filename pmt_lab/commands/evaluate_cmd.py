@@ -1,0 +1,149 @@
+"""``pmt-lab evaluate SCAN TARGET``: deviation of a scanned film from its target.
+
+Prints the paper's numbers (mean/max deviation in mm and % of the target's bounding-box
+diagonal, edge shells), writes the maps, and with ``--json`` prints the contract's one
+JSON object. Progress goes to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+from typing import Any
+
+from pmt_lab.commands.common import add_json_option
+from pmt_lab.errors import BadInputError
+
+#: Target names the design module will provide; until it lands, a mesh file is needed.
+BUILTIN_TARGETS = ("dome", "saddle", "gyroid")
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``evaluate`` command."""
+    parser = subparsers.add_parser(
+        "evaluate",
+        help="scan-to-target deviation: registration, deviation map, edge shells",
+        description=(
+            "Align a scan (STL/PLY/OBJ, mm) to its target by principal axes, four sign "
+            "hypotheses and ICP; report each scan vertex's distance to the target surface "
+            "in mm and in %% of the target's bounding-box diagonal, the mean in 2 mm shells "
+            "from the target's free edge, and write a coloured PLY, PNG maps and plots."
+        ),
+    )
+    parser.add_argument("scan", help="scan mesh file (STL, PLY or OBJ), mm")
+    parser.add_argument("target", help="target mesh file (STL, PLY or OBJ), mm")
+    parser.add_argument(
+        "--out",
+        metavar="DIR",
+        help="folder for the maps and tables (default: ./<scan name>-evaluation)",
+    )
+    parser.add_argument(
+        "--verify-pose",
+        action="store_true",
+        help="also check the pose by an independent global search (differential evolution)",
+    )
+    parser.add_argument(
+        "--edge-metric",
+        choices=("euclidean", "geodesic"),
+        default="euclidean",
+        help="distance from the free edge for the shells: straight line (default) or along "
+        "the surface",
+    )
+    parser.add_argument(
+        "--backend",
+        choices=("auto", "numpy", "igl"),
+        default="auto",
+        help="closest-point backend (auto: libigl if installed, else numpy/scipy)",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the subsamples (default 0)")
+    parser.add_argument(
+        "--allow-mismatch",
+        action="store_true",
+        help="report a scan that does not fit the target at all instead of rejecting it",
+    )
+    add_json_option(parser)
+    parser.set_defaults(handler=run)
+
+
+def _target(name: str) -> str:
+    if name in BUILTIN_TARGETS and not Path(name).exists():
+        raise BadInputError(
+            f"built-in target {name!r} is not available in this build yet; pass the target "
+            "as a mesh file (STL, PLY or OBJ)"
+        )
+    return name
+
+
+def run(args: argparse.Namespace) -> int:
+    """Evaluate one scan; print the summary (or the JSON object)."""
+    from pmt_lab.evaluation import evaluate
+    from pmt_lab.evaluation.maps import write_outputs
+
+    target = _target(args.target)
+    sys.stderr.write(f"pmt-lab: evaluating {args.scan} against {target} ...\n")
+    result = evaluate(
+        args.scan,
+        target,
+        verify=args.verify_pose,
+        seed=args.seed,
+        edge_metric=args.edge_metric,
+        backend=args.backend,
+        allow_mismatch=args.allow_mismatch,
+    )
+    out = Path(args.out) if args.out else Path.cwd() / f"{Path(args.scan).stem}-evaluation"
+    sys.stderr.write(f"pmt-lab: writing maps to {out}\n")
+    files = write_outputs(result, out, stem=Path(args.scan).stem)
+    payload = result.as_dict(files)
+    if args.json:
+        print(json.dumps(payload))
+        return 0
+    _print_summary(payload)
+    return 0
+
+
+def _print_summary(d: dict[str, Any]) -> None:
+    s = d["stats"]
+    reg = d["registration"]
+    print(f"scan      {d['scan']['source']}  ({d['scan']['vertices']} vertices)")
+    print(f"target    {d['target']['source']}  (bounding-box diagonal {d['diagonal_mm']:.2f} mm)")
+    print(f"{'':10}{'mm':>10}{'%':>9}")
+    for label, key in [
+        ("mean", "mean"),
+        ("median", "median"),
+        ("RMS", "rms"),
+        ("P95", "p95"),
+        ("max", "max"),
+    ]:
+        print(f"{label:<10}{s[key + '_mm']:>10.3f}{s[key + '_pct']:>9.2f}")
+    print(
+        f"signed    mean {s['signed_mean_mm']:+.3f} mm, range {s['signed_min_mm']:+.3f} .. "
+        f"{s['signed_max_mm']:+.3f} mm"
+    )
+    print("hypotheses (mean distance of all scan vertices after ICP):")
+    for i, h in enumerate(reg["hypotheses"]):
+        mark = "*" if i == reg["winner"] else " "
+        bound = ">=" if h["score_is_lower_bound"] else "  "
+        conv = "" if h["converged"] else "  (not converged)"
+        signs = " ".join(f"{x:+.0f}" for x in h["signs"])
+        print(
+            f" {mark} [{signs}]  {bound}{h['score_mm']:.4f} mm  "
+            f"{h['iterations']} ICP + {h['polish_iterations']} polish iterations{conv}"
+        )
+    check = d["pose_check"]
+    if check is not None:
+        verdict = "agrees" if check["agrees"] else "DISAGREES: ICP missed a better pose"
+        print(
+            f"pose check (differential evolution): {verdict}; {check['score_mm']:.4f} mm vs "
+            f"ICP {check['icp_score_mm']:.4f} mm, poses {check['rotation_difference_deg']:.2f}°"
+            f" / {check['translation_difference_mm']:.3f} mm apart"
+        )
+    print(f"edge shells ({d['edge_metric']} distance from the free edge):")
+    print(f"  {'from':>6} {'to':>6} {'n':>8} {'mean mm':>9} {'mean %':>8}")
+    for sh in d["shells"]:
+        mm = "-" if sh["mean_deviation_mm"] is None else f"{sh['mean_deviation_mm']:.3f}"
+        pct = "-" if sh["mean_deviation_pct"] is None else f"{sh['mean_deviation_pct']:.2f}"
+        print(f"  {sh['from_mm']:>6g} {sh['to_mm']:>6g} {sh['n']:>8} {mm:>9} {pct:>8}")
+    for kind, path in d["files"].items():
+        print(f"{kind:<12}{path}")
