@@ -233,7 +233,7 @@ def evaluate(
             f"{100.0 * tol.max_mean_deviation_fraction:g} %); is this a scan of this sample?"
         )
     if edge_metric == "euclidean":
-        edge = edge_distance_euclidean(target_mesh, found.points)
+        edge = edge_distance_euclidean(target_mesh, found.points, found.face)
     elif edge_metric == "geodesic":
         edge = edge_distance_geodesic(target_mesh, found.points, found.face)
     else:

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.optimize import differential_evolution, least_squares
+from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from pmt_lab.evaluation.closest import TriangleIndex
@@ -517,16 +518,29 @@ def register(
 
     # Score over all scan vertices, best subsample candidate first. A hypothesis whose
     # *lower bound* already exceeds the best exact score cannot win and is not computed.
+    # The bound comes from a probe subsample by the triangle inequality: a rigid motion
+    # keeps the distance rho from each vertex to its nearest probe point, so
+    # d(vertex) >= d(probe) - rho; the probe assignment is computed once, in scan
+    # coordinates, for all four poses.
+    probe_ids = subsample(len(sv), min(len(sv), 20 * icp_points), seed + 2)
+    rho, nearest = cKDTree(sv[probe_ids]).query(sv, k=1, workers=-1)
+    rho = np.asarray(rho, dtype=np.float64)
+    nearest = np.asarray(nearest, dtype=np.int64)
     order = np.argsort([r.mean_distance_mm for r in runs])
     scores: dict[int, tuple[float, bool]] = {}
     best_score = np.inf
     for i in order:
-        moved = runs[i].pose.apply(sv)
-        bound = float(index.lower_bound(moved).mean())
+        probe_d = index.query(runs[i].pose.apply(sv[probe_ids])).distance
+        if len(probe_ids) == len(sv):  # the probe is every vertex: the score itself
+            exact = float(probe_d.mean())
+            scores[int(i)] = (exact, False)
+            best_score = min(best_score, exact)
+            continue
+        bound = float(np.maximum(probe_d[nearest] - rho, 0.0).mean())
         if bound > best_score:
             scores[int(i)] = (bound, True)
             continue
-        exact = float(index.query(moved).distance.mean())
+        exact = float(index.query(runs[i].pose.apply(sv)).distance.mean())
         scores[int(i)] = (exact, False)
         best_score = min(best_score, exact)
     winner = min(

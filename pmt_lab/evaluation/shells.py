@@ -22,6 +22,7 @@ closely near the rim; on a curling patch (gyroid) only the geodesic follows the 
 from __future__ import annotations
 
 import logging
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from typing import Any, Literal
 
@@ -88,31 +89,45 @@ def distance_to_segments(
     half = float(np.linalg.norm(b - a, axis=1).max()) / 2.0
     tree = cKDTree(mid)
     out = np.full(len(p), np.inf)
-    todo = np.arange(len(p))
-    k = 8
-    while len(todo):
-        k = min(k, len(a))
-        dm, idx = tree.query(p[todo], k=k)
-        dm = np.asarray(dm, dtype=np.float64).reshape(len(todo), k)
-        idx = np.asarray(idx, dtype=np.int64).reshape(len(todo), k)
-        q = p[todo][:, None, :]
-        sa, ab = a[idx], b[idx] - a[idx]
-        length2 = np.einsum("ijk,ijk->ij", ab, ab)
-        t = np.clip(
-            np.einsum("ijk,ijk->ij", q - sa, ab) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0
-        )
-        d = np.linalg.norm(q - (sa + t[..., None] * ab), axis=2).min(axis=1)
-        done = (k == len(a)) | (d <= dm[:, -1] - half)
-        out[todo[done]] = d[done]
-        todo = todo[~done]
-        k *= 8
+    # Blocks keep the (points, k, 3) temporaries small when k has to grow (points near
+    # the middle of a round film are almost equidistant from the whole rim).
+    for start in range(0, len(p), 4096):
+        block = np.arange(start, min(start + 4096, len(p)))
+        k = 8
+        while len(block):
+            k = min(k, len(a))
+            q = p[block]
+            dm, idx = tree.query(q, k=k)
+            dm = np.asarray(dm, dtype=np.float64).reshape(len(block), k)
+            idx = np.asarray(idx, dtype=np.int64).reshape(len(block), k)
+            sa, ab = a[idx], b[idx] - a[idx]
+            length2 = np.einsum("ijk,ijk->ij", ab, ab)
+            rel = q[:, None, :] - sa
+            t = np.clip(
+                np.einsum("ijk,ijk->ij", rel, ab) / np.where(length2 > 0, length2, 1.0),
+                0.0,
+                1.0,
+            )
+            d = np.linalg.norm(rel - t[..., None] * ab, axis=2).min(axis=1)
+            done = (k == len(a)) | (d <= dm[:, -1] - half)
+            out[block[done]] = d[done]
+            block = block[~done]
+            k *= 4
     return out
 
 
 def edge_distance_euclidean(
-    target: trimesh.Trimesh, points_on_target: ArrayLike
+    target: trimesh.Trimesh,
+    points_on_target: ArrayLike,
+    faces: ArrayLike | None = None,
 ) -> NDArray[np.float64]:
-    """Straight-line distance from points on the target to its free edge, mm.
+    """Straight-line distance from points on the target to its free edge, mm (exact).
+
+    With ``faces`` (the face each point lies on) the search is done per face: for a
+    face with centroid ``c`` and corner radius ``R``, the boundary segment nearest to any
+    point of the face lies within ``e(c) + 2R`` of ``c`` (the distance to the edge is
+    1-Lipschitz), so each point is compared with that short candidate list only; the
+    result is still exact. Without ``faces``, `distance_to_segments` is used.
 
     Parameters
     ----------
@@ -120,6 +135,8 @@ def edge_distance_euclidean(
       Target mesh (an open sheet), mm.
     points_on_target : (n, 3) float
       Points on the target surface (the closest points of the scan vertices), mm.
+    faces : (n,) int, optional
+      The target face each point lies on.
 
     Returns
     -------
@@ -127,10 +144,57 @@ def edge_distance_euclidean(
       Distance to the nearest boundary segment, mm.
     """
     v = np.asanyarray(target.vertices, dtype=np.float64)
-    edges = boundary_edges(target.faces)
+    f = np.asanyarray(target.faces, dtype=np.int64)
+    p = np.asanyarray(points_on_target, dtype=np.float64)
+    edges = boundary_edges(f)
     if len(edges) == 0:
         raise ValueError("the target has no free edge (it is closed)")
-    return distance_to_segments(points_on_target, v[edges[:, 0]], v[edges[:, 1]])
+    a, b = v[edges[:, 0]], v[edges[:, 1]]
+    if faces is None:
+        return distance_to_segments(p, a, b)
+    face_of = np.asanyarray(faces, dtype=np.int64)
+    used, inverse = np.unique(face_of, return_inverse=True)
+    tri = v[f[used]]
+    centre = tri.mean(axis=1)
+    radius = np.linalg.norm(tri - centre[:, None], axis=2).max(axis=1)
+    e_centre = distance_to_segments(centre, a, b)
+    half = float(np.linalg.norm(b - a, axis=1).max()) / 2.0
+    reach = (e_centre + 2.0 * radius) * (1.0 + 1e-9) + half + 1e-9
+    lists = cKDTree((a + b) / 2.0).query_ball_point(centre, reach)
+    counts = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
+    out = np.empty(len(p))
+    # Faces grouped by candidate count, each group padded to one width (-1 = padding).
+    widths = np.array(sorted({8, 16, 32, 64, 128, 256, max(int(counts.max()), 1)}))
+    group = np.searchsorted(widths, counts)
+    seg_ab = b - a
+    seg_l2 = np.einsum("ij,ij->i", seg_ab, seg_ab)
+    seg_l2 = np.where(seg_l2 > 0.0, seg_l2, 1.0)
+    for g, width in enumerate(widths):
+        faces_in = np.flatnonzero(group == g)
+        if len(faces_in) == 0:
+            continue
+        table = np.full((len(used), int(width)), -1, dtype=np.int64)
+        for i in faces_in:
+            table[i, : counts[i]] = lists[i]
+        pts = np.flatnonzero(np.isin(inverse, faces_in))
+        step = max(1, 1_000_000 // int(width))
+        chunks = [pts[i : i + step] for i in range(0, len(pts), step)]
+
+        def run(chunk: NDArray[np.int64], table: NDArray[np.int64] = table) -> None:
+            cand = table[inverse[chunk]]
+            valid = cand >= 0
+            safe = np.where(valid, cand, 0)
+            rel = p[chunk][:, None, :] - a[safe]
+            proj = np.einsum("ijk,ijk->ij", rel, seg_ab[safe])
+            l2 = seg_l2[safe]
+            t = np.clip(proj / l2, 0.0, 1.0)
+            d2 = np.einsum("ijk,ijk->ij", rel, rel) - t * (2.0 * proj - t * l2)
+            out[chunk] = np.sqrt(np.maximum(np.where(valid, d2, np.inf).min(axis=1), 0.0))
+
+        # numpy releases the GIL in the heavy array operations: two threads, two cores.
+        with ThreadPoolExecutor(max_workers=2) as pool:
+            list(pool.map(run, chunks))
+    return out
 
 
 def edge_distance_geodesic(
