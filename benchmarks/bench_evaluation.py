@@ -23,16 +23,16 @@ from pmt_lab.evaluation.meshes import clean_mesh, load_mesh
 from pmt_lab.evaluation.registration import Pose
 
 #: A dome with a ~60 mm bounding-box diagonal (the paper's size), about 50 k faces.
-BASE, HEIGHT = 26.0, 9.0
+BASE, HEIGHT = 20.8, 9.0
 
 
 def _target() -> trimesh.Trimesh:
-    return synthetic.spherical_cap(BASE, HEIGHT, spacing=0.25)
+    return synthetic.spherical_cap(BASE, HEIGHT, spacing=0.23)
 
 
 def _scan(target: trimesh.Trimesh, vertices: int = 1_000_000) -> trimesh.Trimesh:
     """A film 4 % flatter than the target, rim lifted, rippled, noisy, in a random pose."""
-    spacing = 0.25 * np.sqrt(len(target.vertices) / vertices)
+    spacing = 0.23 * np.sqrt(len(target.vertices) / vertices)
     dense = synthetic.spherical_cap(BASE, HEIGHT, spacing=spacing)
     v = np.array(dense.vertices)
     r = np.linalg.norm(v[:, :2], axis=1) / BASE
@@ -62,29 +62,27 @@ def main() -> list[tuple[str, float, str]]:
         clean_mesh(load_mesh(scan_path))
         rows.append(("load + clean scan (binary PLY)", time.perf_counter() - t0, "s"))
 
-        backends = ["numpy", *(["igl"] if igl_available() else [])]
+        backends = [*(["igl"] if igl_available() else []), "numpy"]
         points = np.asarray(scan.vertices, dtype=np.float64)
         for backend in backends:
-            index = TriangleIndex(target.vertices, target.faces, backend=backend)  # type: ignore[arg-type]
-            # Points near the surface, as in the final deviation pass.
-            near = points - points.mean(axis=0) + np.asarray(target.vertices).mean(axis=0)
             t0 = time.perf_counter()
             result = evaluate(scan_path, target_path, backend=backend)  # type: ignore[arg-type]
             total = time.perf_counter() - t0
+            for stage, seconds in result.timings.items():
+                rows.append((f"[{backend}] stage: {stage}", seconds, "s"))
+            rows.append((f"[{backend}] evaluate() end to end, from files", total, "s"))
+            rows.append((f"[{backend}] mean deviation", result.stats.mean_mm, "mm"))
+            index = TriangleIndex(target.vertices, target.faces, backend=backend)  # type: ignore[arg-type]
             moved = result.registration.pose.apply(points)
             t1 = time.perf_counter()
             index.query(moved)
-            rows.append((f"[{backend}] closest point, 1 M points", time.perf_counter() - t1, "s"))
-            del near
             rows.append(
                 (
-                    f"[{backend}] registration (4 hypotheses + polish)",
-                    result.registration.seconds,
+                    f"[{backend}] exact closest point alone, 1 M points",
+                    time.perf_counter() - t1,
                     "s",
                 )
             )
-            rows.append((f"[{backend}] evaluate() end to end, from files", total, "s"))
-            rows.append((f"[{backend}] mean deviation", result.stats.mean_mm, "mm"))
             t2 = time.perf_counter()
             write_outputs(result, Path(tmp) / f"out-{backend}")
             rows.append(

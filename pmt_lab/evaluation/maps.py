@@ -153,6 +153,7 @@ def render_view(
     scale: float,
     size: int,
     vmax: float,
+    cmap: str = COLORMAP,
 ) -> NDArray[np.float64]:
     """Render one orthographic view of a mesh coloured by a per-vertex value.
 
@@ -174,6 +175,8 @@ def render_view(
       Image width and height, px.
     vmax : float
       Value mapped to the top of the colour map (0 maps to its bottom).
+    cmap : str
+      matplotlib colour map name (default: the deviation map's).
 
     Returns
     -------
@@ -193,8 +196,15 @@ def render_view(
     edge_px = scale * np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
     level = np.clip(np.ceil(edge_px / 0.6), 1, 40).astype(np.int64)
 
-    xs, ys, zs, vs, ss = [], [], [], [], []
-    for s in np.unique(level):
+    # Every vertex is one sample (shaded like its faces on average); faces larger than
+    # a pixel are sampled on a barycentric grid fine enough to leave no holes.
+    count = np.bincount(f.ravel(), minlength=len(cam)).astype(np.float64)
+    vertex_shade = np.bincount(f.ravel(), weights=np.repeat(shade, 3), minlength=len(cam))
+    vertex_shade = np.where(count > 0, vertex_shade / np.maximum(count, 1.0), 1.0)
+    referenced = count > 0
+    xs, ys, zs = [cam[referenced, 0]], [cam[referenced, 1]], [cam[referenced, 2]]
+    vs, ss = [val[referenced]], [vertex_shade[referenced]]
+    for s in np.unique(level[level > 1]):
         group = np.flatnonzero(level == s)
         i, j = np.meshgrid(np.arange(s + 1), np.arange(s + 1))
         keep = i + j <= s
@@ -216,7 +226,7 @@ def render_view(
     order = np.lexsort((-depth, key))  # per pixel, the sample nearest the viewer first
     first = order[np.r_[True, key[order][1:] != key[order][:-1]]]
     image = np.ones((size * size, 3))
-    rgb = colormaps[COLORMAP](np.clip(v[inside][first] / vmax, 0.0, 1.0))[:, :3]
+    rgb = colormaps[cmap](np.clip(v[inside][first] / vmax, 0.0, 1.0))[:, :3]
     image[key[first]] = rgb * sh[inside][first][:, None]
     return image.reshape(size, size, 3)
 

@@ -80,6 +80,9 @@ class EvaluationResult:
       Mean deviation per edge shell.
     seconds : float
       Wall time of the evaluation.
+    timings : dict of str -> float
+      Wall time per stage (``import``, ``register``, ``verify``, ``deviation``,
+      ``shells``), s.
     """
 
     scan: ImportReport
@@ -96,6 +99,7 @@ class EvaluationResult:
     stats: DeviationStats
     shells: tuple[Shell, ...]
     seconds: float
+    timings: dict[str, float] = field(default_factory=dict)
 
     @property
     def diagonal_mm(self) -> float:
@@ -139,6 +143,7 @@ class EvaluationResult:
             "scan": self.scan.as_dict(),
             "target": self.target.as_dict(),
             "seconds": self.seconds,
+            "timings": dict(self.timings),
         }
 
 
@@ -194,6 +199,15 @@ def evaluate(
       something else.
     """
     began = time.perf_counter()
+    timings: dict[str, float] = {}
+    mark = began
+
+    def lap(name: str) -> None:
+        nonlocal mark
+        now = time.perf_counter()
+        timings[name] = now - mark
+        mark = now
+
     scan_mesh, scan_report = prepare(scan, "scan")
     target_mesh, target_report = prepare(target, "target")
     check_scale(scan_report, target_report)
@@ -204,6 +218,7 @@ def evaluate(
     diagonal = target_report.diagonal_mm
 
     index = TriangleIndex(tv, tf, backend=backend)
+    lap("import")
     logger.info(
         "registering %d scan vertices to %d target faces (%s backend)",
         len(sv),
@@ -215,16 +230,19 @@ def evaluate(
     else:
         given = float(index.query(pose.apply(sv)).distance.mean())
         reg = Registration(pose, (), -1, 0, given, 0.0)
+    lap("register")
     check = None
     if verify:
         logger.info("global pose search (differential evolution) ...")
         check = verify_pose(sv, tv, index, reg.pose, seed=seed)
+        lap("verify")
 
     moved = reg.pose.apply(sv)
     found = index.query(moved)
     deviation = found.distance
     signed = signed_deviation(moved, found, index)
     stats = deviation_stats(deviation, signed, diagonal)
+    lap("deviation")
     if stats.mean_pct > 100.0 * tol.max_mean_deviation_fraction and not allow_mismatch:
         raise BadInputError(
             f"scan {scan_report.source} does not match target {target_report.source}: after "
@@ -239,6 +257,7 @@ def evaluate(
     else:
         raise ValueError(f"edge_metric must be 'euclidean' or 'geodesic', got {edge_metric!r}")
     shells = shell_profile(edge, deviation, diagonal)
+    lap("shells")
     aligned = trimesh.Trimesh(moved, sf, process=False, validate=False)
     seconds = time.perf_counter() - began
     logger.info(
@@ -264,4 +283,5 @@ def evaluate(
         stats=stats,
         shells=shells,
         seconds=seconds,
+        timings=timings,
     )

@@ -37,8 +37,8 @@ class Tolerances:
     icp_subsample: int = 2000
     #: Vertices used by the refinement of the winning pose, and its step cap (the winner
     #: gets more steps than the four hypotheses: it is the pose that is reported).
-    refine_subsample: int = 30000
-    final_refine_max_iterations: int = 80
+    refine_subsample: int = 20000
+    final_refine_max_iterations: int = 40
     #: A scan whose bounding-box diagonal is below this (mm) is almost surely in metres.
     min_scan_diagonal: float = 1.0
     #: Scan / target diagonal ratio outside [1/r, r] is rejected as not this target.

@@ -84,6 +84,7 @@ def test_deterministic_for_a_seed() -> None:
     b = evaluate(scan, cap, seed=3).as_dict()
     for d in (a, b):
         d.pop("seconds")
+        d.pop("timings")
         d["registration"].pop("seconds")
     assert a == b
 
