@@ -194,7 +194,9 @@ def render_view(
     facing = np.abs(normal[:, 2]) / np.where(length > 0, length, 1.0)
     shade = 0.55 + 0.45 * facing  # two-sided Lambert, light at the eye; keeps hues legible
     edge_px = scale * np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
-    level = np.clip(np.ceil(edge_px / 0.6), 1, 40).astype(np.int64)
+    # Vertex samples alone leave no holes where edges are under a pixel; longer faces
+    # get a barycentric grid with steps of at most 0.9 px.
+    level = np.clip(np.ceil(edge_px / 0.9), 1, 40).astype(np.int64)
 
     # Every vertex is one sample (shaded like its faces on average); faces larger than
     # a pixel are sampled on a barycentric grid fine enough to leave no holes.
@@ -223,7 +225,13 @@ def render_view(
     inside = (col >= 0) & (col < size) & (row >= 0) & (row < size)
     key = (row * size + col)[inside]
     depth = z[inside]
-    order = np.lexsort((-depth, key))  # per pixel, the sample nearest the viewer first
+    # Per pixel, the sample nearest the viewer first: one float sort on pixel index plus
+    # a depth fraction in [0, 1) (nearest = smallest fraction).
+    span = float(depth.max() - depth.min()) if len(depth) else 1.0
+    fraction = (
+        (depth.max() - depth) / (span * (1.0 + 1e-9) if span > 0 else 1.0) if len(depth) else depth
+    )
+    order = np.argsort(key + 0.999 * fraction, kind="stable")
     first = order[np.r_[True, key[order][1:] != key[order][:-1]]]
     image = np.ones((size * size, 3))
     rgb = colormaps[cmap](np.clip(v[inside][first] / vmax, 0.0, 1.0))[:, :3]

@@ -170,3 +170,24 @@ def test_global_search_flags_a_wrong_pose() -> None:
     assert not check.agrees
     assert not check.same_pose
     assert check.score_mm < 0.5 * check.icp_score_mm
+
+
+def test_pruned_hypotheses_are_bounded_correctly_on_a_dense_scan() -> None:
+    """With more vertices than the probe, losing hypotheses are ranked by a lower bound;
+    the bound must not exceed their exact all-vertex mean, and the winner is exact."""
+    target = synthetic.asymmetric_patch(size=30.0, spacing=1.0)
+    dense = synthetic.asymmetric_patch(size=30.0, spacing=0.13)
+    assert len(dense.vertices) > 40_000
+    scan = _scan_of(dense, TRUE_POSE, noise=0.02, seed=6)
+    index = TriangleIndex(target.vertices, target.faces)
+    reg = register(scan, dense.faces, target.vertices, target.faces, index=index)
+    winner = reg.hypotheses[reg.winner]
+    assert not winner.score_is_lower_bound
+    pruned = [h for h in reg.hypotheses if h.score_is_lower_bound]
+    assert pruned  # the mirror-like starts are far off and never computed in full
+    for h in pruned:
+        exact = float(index.query(h.icp.pose.apply(scan)).distance.mean())
+        assert h.score_mm <= exact + 1e-12
+        assert h.score_mm > winner.score_mm
+    rot_err, trans_err = _errors(reg.pose, TRUE_POSE.inverse(), scan)
+    assert rot_err < 0.1 and trans_err < 0.01
