@@ -498,14 +498,27 @@ def register(
     ct, ut, _ = principal_frame(tv, target_faces)
     sample = sv[subsample(len(sv), icp_points, seed)]
 
-    runs: list[IcpRun] = []
+    coarse_runs: list[IcpRun] = []
     for signs in SIGN_HYPOTHESES:
         r0 = ut @ np.diag(signs) @ us.T
-        start = Pose(r0, ct - r0 @ cs)
-        coarse = icp_point_to_point(sample, index, start)
-        pose, steps, converged, _ = refine_pose(sample, index, coarse.pose, exact=False)
-        mean = float(index.query(pose.apply(sample), exact=False).distance.mean())
-        run = IcpRun(start, pose, coarse.iterations, converged, mean, coarse.history, steps)
+        coarse_runs.append(icp_point_to_point(sample, index, Pose(r0, ct - r0 @ cs)))
+    # The Gauss-Newton polish only matters for contenders: a hypothesis whose converged
+    # point-to-point fit is more than `tol.polish_contender_ratio` times worse than the
+    # best one keeps its point-to-point pose (it is still scored on all vertices).
+    best_coarse = min(r.mean_distance_mm for r in coarse_runs)
+    runs: list[IcpRun] = []
+    for signs, coarse in zip(SIGN_HYPOTHESES, coarse_runs, strict=True):
+        if coarse.mean_distance_mm <= tol.polish_contender_ratio * best_coarse:
+            pose, steps, converged, _ = refine_pose(sample, index, coarse.pose, exact=False)
+            mean = float(index.query(pose.apply(sample), exact=False).distance.mean())
+        else:
+            pose, steps, converged, mean = (
+                coarse.pose,
+                0,
+                coarse.converged,
+                coarse.mean_distance_mm,
+            )
+        run = IcpRun(coarse.start, pose, coarse.iterations, converged, mean, coarse.history, steps)
         logger.info(
             "hypothesis %s: %d ICP iterations + %d polish steps%s, subsample mean %.4f mm",
             signs,

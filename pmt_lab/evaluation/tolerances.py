@@ -33,6 +33,9 @@ class Tolerances:
     refine_relative: float = 1e-9
     #: ... or after this many steps.
     refine_max_iterations: int = 25
+    #: Hypotheses whose point-to-point fit is worse than this multiple of the best one
+    #: skip the Gauss-Newton polish (they are far off; they are still scored in full).
+    polish_contender_ratio: float = 2.0
     #: Scan vertices used by ICP (a fixed-seed random subsample; all if fewer).
     icp_subsample: int = 2000
     #: Vertices used by the refinement of the winning pose, and its step cap (the winner
