@@ -44,7 +44,7 @@ def test_regions_of_one_triangle() -> None:
     np.testing.assert_allclose(d2, ((pts - expected) ** 2).sum(axis=1), atol=1e-12)
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(
     tri=arrays(np.float64, (3, 3), elements=coords),
     point=arrays(np.float64, (3,), elements=coords),

@@ -60,7 +60,9 @@ def test_registration_does_not_remove_a_change_of_shape() -> None:
     assert result.stats.max_mm > 0.3  # at the rim
 
 
-@settings(max_examples=4, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=4, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow]
+)
 @given(
     rotvec=st.tuples(*[st.floats(-3.0, 3.0)] * 3),
     shift=st.tuples(*[st.floats(-200.0, 200.0)] * 3),

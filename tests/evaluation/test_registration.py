@@ -69,7 +69,7 @@ def test_surface_moments_are_exact_and_ignore_vertex_density() -> None:
     assert variances[0] >= variances[1] >= variances[2]
 
 
-@settings(max_examples=50, deadline=None)
+@settings(max_examples=50, deadline=None, derandomize=True)
 @given(
     rotvec=st.tuples(*[st.floats(-3.0, 3.0)] * 3),
     shift=st.tuples(*[st.floats(-100.0, 100.0)] * 3),
