@@ -20,6 +20,7 @@ from pmt_lab.commands import (
     design_cmd,
     devices,
     dryrun_cmd,
+    evaluate_cmd,
     measurements,
     printer,
     report,
@@ -38,6 +39,7 @@ Handler = Callable[[argparse.Namespace], int]
 COMMAND_MODULES = (
     dryrun_cmd,
     design_cmd,
+    evaluate_cmd,
     status,
     config_cmd,
     db_cmd,
