@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import asyncio
 import datetime as dt
+import json
 import logging
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -27,8 +29,15 @@ from sqlalchemy import select
 from pmt_lab.clock import VirtualClock
 from pmt_lab.config import Settings
 from pmt_lab.db import Database
-from pmt_lab.db.models import Event, Measurement, Run, Sample
-from pmt_lab.db.repository import Actor, create_batch, create_samples, find_batch, record_event
+from pmt_lab.db.models import Design, Event, Measurement, Run, Sample
+from pmt_lab.db.repository import (
+    Actor,
+    create_batch,
+    create_samples,
+    find_batch,
+    record_event,
+    store_file,
+)
 from pmt_lab.drivers.printer.calibration import calibration_pattern
 from pmt_lab.drivers.printer.profiles import get_profile
 from pmt_lab.errors import BadInputError
@@ -49,7 +58,7 @@ class DryRunConfig:
     """What a dry run was started with; recorded so that a resume rebuilds the same bench."""
 
     seed: int = 0
-    target: str = "calibration-pattern"
+    target: str = "dome"
     perimeter: str = "none"
     usb_folder: str = ""
 
@@ -151,19 +160,80 @@ class ScriptedTechnician:
         )
 
 
-def exposure_bitmap(settings: Settings, target: str) -> tuple[NDArray[np.bool_], str]:
-    """Return the bitmap the dry run exposes and what it is.
+def exposure_bitmap(
+    db: Database, settings: Settings, actor: Actor, config: DryRunConfig, sample_id: int | None
+) -> tuple[NDArray[np.bool_], str]:
+    """Design the dry run's target (or take the calibration pattern) and return the bitmap.
 
-    Until the design module is part of the station, the printer's calibration pattern is
-    exposed and the result says so.
+    A design is stored with its files (PNG, FOLD, SVG, printer job, design.json) in the
+    database and attached to the sample; a resumed run designs again, deterministically.
     """
-    if target != "calibration-pattern":
-        raise BadInputError(
-            f"--target {target}: the design module is not part of this station yet; the dry "
-            "run exposes the printer's calibration pattern (omit --target)"
-        )
-    profile = get_profile(settings.printer.profile)
-    return calibration_pattern(profile).design, "printer calibration pattern"
+    if config.target == "calibration-pattern":
+        profile = get_profile(settings.printer.profile)
+        return calibration_pattern(profile).design, "printer calibration pattern"
+    from pmt_lab.design.exports import write_all
+    from pmt_lab.design.pipeline import DesignParameters, design
+    from pmt_lab.design.targets import BUILTIN_TARGETS, builtin_target, load_target
+
+    target = (
+        builtin_target(config.target)
+        if config.target in BUILTIN_TARGETS
+        else load_target(config.target)
+    )
+    if config.perimeter not in ("none", "partial", "full"):
+        raise BadInputError(f"perimeter {config.perimeter!r}: use none, partial or full")
+    params = DesignParameters(
+        perimeter=config.perimeter,  # type: ignore[arg-type]
+        printer=settings.printer.profile,
+    )
+    result = design(target, params)
+    what = (
+        f"{target.name} design, {config.perimeter} perimeter, pattern "
+        f"{result.lcd_size[0]:.1f} × {result.lcd_size[1]:.1f} mm"
+    )
+    if sample_id is not None:
+        with tempfile.TemporaryDirectory() as tmp:
+            files = write_all(result, Path(tmp))
+            with db.write() as session:
+                hashes = {
+                    role: store_file(
+                        session,
+                        db.store,
+                        Path(path).read_bytes(),
+                        f"design-{role}",
+                        Path(path).name,
+                    )
+                    for role, path in files.items()
+                    if path
+                }
+                report = json.loads(Path(str(files["report"])).read_text())
+                row = Design(
+                    target=target.name,
+                    parameters=report.get("parameters", {}),
+                    shrink_ratios=report.get("shrink_ratios", {}),
+                    printer_profile=params.printer,
+                    files=hashes,
+                    operator=actor.operator,
+                    station=actor.station,
+                )
+                session.add(row)
+                session.flush()
+                sample = session.get(Sample, sample_id)
+                assert sample is not None
+                sample.design_id = row.id
+                record_event(
+                    session,
+                    actor,
+                    "design.attached",
+                    {
+                        "design_id": row.id,
+                        "target": target.name,
+                        "perimeter": config.perimeter,
+                        "files": hashes,
+                    },
+                    sample_id=sample_id,
+                )
+    return result.raster.pixels, what
 
 
 @dataclass
@@ -234,16 +304,16 @@ async def run_dry(
 ) -> DryRunResult:
     """Run (or resume) a dry run to its end and summarise it."""
     start = time.perf_counter()
-    bitmap, what = exposure_bitmap(settings, config.target)
+    usb = Path(config.usb_folder) if config.usb_folder else None
+    settings = _seeded(settings, config.seed)
+    sample_id = _new_sample(db, actor)[0] if resume_run is None else None
+    bitmap, what = await asyncio.to_thread(exposure_bitmap, db, settings, actor, config, sample_id)
     if resume_run is None:
         clock = VirtualClock(wall_start=dt.datetime.now(dt.UTC))
     else:
         clock = _resumed_clock(db, resume_run)
-    usb = Path(config.usb_folder) if config.usb_folder else None
-    settings = _seeded(settings, config.seed)
     async with simulated_station(settings, clock, usb_folder=usb, bitmap=bitmap) as station:
-        if resume_run is None:
-            sample_id, _ = _new_sample(db, actor)
+        if sample_id is not None:
             run = ProtocolRun.create(
                 PMT_PROTOCOL,
                 params or PMTParameters(scan=False),
@@ -265,6 +335,7 @@ async def run_dry(
                     sample_id=sample_id,
                 )
         else:
+            assert resume_run is not None
             run = ProtocolRun.open(
                 PROTOCOLS,
                 resume_run,

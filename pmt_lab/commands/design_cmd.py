@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
         "files": files,
         "seconds": seconds,
     }
-    progress(f"wrote {out_dir} in {seconds:.1f} s (printer job: not written, see design.json)")
+    progress(f"wrote {out_dir} in {seconds:.1f} s")
     if args.json:
         print(json.dumps(summary))
     else:

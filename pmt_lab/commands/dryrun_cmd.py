@@ -25,8 +25,8 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     parser.add_argument(
         "--target",
-        default="calibration-pattern",
-        help="what to expose (default: the printer's calibration pattern)",
+        default="dome",
+        help="dome, saddle, gyroid, a mesh file, or calibration-pattern (default: dome)",
     )
     parser.add_argument("--perimeter", choices=("none", "partial", "full"), default="none")
     parser.add_argument("--seed", type=int, default=0, help="seed of the simulated bench")

@@ -26,6 +26,8 @@ from pmt_lab.design.frames import design_to_lcd
 from pmt_lab.design.geometry import boundary_loops
 from pmt_lab.design.pipeline import Design
 from pmt_lab.design.tessellation import CLASS_NAMES
+from pmt_lab.drivers.printer.job import build_job
+from pmt_lab.drivers.printer.profiles import get_profile
 
 logger = logging.getLogger(__name__)
 
@@ -337,17 +339,38 @@ def report_dict(design: Design, files: dict[str, str | None]) -> dict[str, Any]:
     }
 
 
-def write_all(design: Design, out_dir: Path, stem: str = "design") -> dict[str, str | None]:
-    """Write PNG, FOLD, SVG and design.json into ``out_dir``; returns their paths.
+def write_job(design: Design, path_stem: Path, exposure: float) -> Path:
+    """Write the printer job (the profile's native format) for the design's bitmap.
 
-    ``job`` is ``None``: the printer job comes from the device layer's writer.
+    Parameters
+    ----------
+    design
+        The finished design; its raster is the LCD image as seen from above.
+    path_stem
+        Folder and file stem; the profile's extension is added.
+    exposure
+        Exposure time stored in the job, s.
+    """
+    profile = get_profile(design.grid.name)
+    job = build_job(profile, design.raster.pixels, exposure, path_stem.name)
+    path = path_stem.with_name(job.filename)
+    path.write_bytes(job.data)
+    return path
+
+
+def write_all(
+    design: Design, out_dir: Path, stem: str = "design", exposure: float = 85.0
+) -> dict[str, str | None]:
+    """Write PNG, FOLD, SVG, the printer job and design.json into ``out_dir``.
+
+    Returns the files' paths by role (``png``, ``fold``, ``svg``, ``job``, ``report``).
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     files: dict[str, str | None] = {
         "png": str(write_png(design, out_dir / f"{stem}.png")),
         "fold": str(write_fold(design, out_dir / f"{stem}.fold")),
         "svg": str(write_svg(design, out_dir / f"{stem}.svg")),
-        "job": None,
+        "job": str(write_job(design, out_dir / stem, exposure)),
         "report": str(out_dir / "design.json"),
     }
     report = report_dict(design, files)

@@ -4,16 +4,19 @@ printer.py
 
 The pixel grid a design is rasterised on: resolution, pitch and mirroring.
 
-A stand-in for the device layer's printer profiles (``pmt_lab.drivers``): the design
-module needs only the grid, never the job file format. Pitch and resolution always come
-from a profile, never from a constant: the paper's "51 µm" is the original Photon Mono,
-while the Photon Mono 2 it names has 35 µm pixels.
+The design module's view of a printer profile (:mod:`pmt_lab.drivers.printer.profiles`,
+the one place printers are described): it needs only the grid, never the job file
+format. Pitch and resolution always come from a profile, never from a constant: the
+paper's "51 µm" is the original Photon Mono, while the Photon Mono 2 it names has 35 µm
+pixels. The grid is the LCD as seen from above; the profile's own transform (mirroring,
+rotation) is applied when the job file is written, so ``mirror_x`` stays off here.
 """
 
 from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
+from pmt_lab.drivers.printer.profiles import DEFAULT_PROFILE, PROFILES, PrinterProfile
 from pmt_lab.errors import BadInputError
 
 
@@ -55,14 +58,19 @@ class PrinterGrid:
         return dict(asdict(self))
 
 
-PRINTERS: dict[str, PrinterGrid] = {
-    "photon-mono-2": PrinterGrid("photon-mono-2", 4096, 2560, 0.035),
-    "photon-mono": PrinterGrid("photon-mono", 2560, 1620, 0.051),
-    "photon-mono-se": PrinterGrid("photon-mono-se", 2560, 1620, 0.051),
-}
+def grid_of(profile: PrinterProfile) -> PrinterGrid:
+    """The exposure grid of a printer profile (square pixels)."""
+    if abs(profile.pixel_pitch_x - profile.pixel_pitch_y) > 1e-3 * profile.pixel_pitch_x:
+        raise BadInputError(f"printer {profile.key} has non-square pixels; not supported")
+    return PrinterGrid(
+        profile.key, profile.resolution_x, profile.resolution_y, round(profile.pixel_pitch_x, 9)
+    )
+
+
+PRINTERS: dict[str, PrinterGrid] = {key: grid_of(p) for key, p in PROFILES.items()}
 
 #: The station's default profile.
-DEFAULT_PRINTER = "photon-mono-2"
+DEFAULT_PRINTER = DEFAULT_PROFILE
 
 
 def printer_grid(name: str) -> PrinterGrid:

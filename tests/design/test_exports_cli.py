@@ -14,6 +14,8 @@ from PIL import Image
 from pmt_lab.cli import main
 from pmt_lab.design.exports import fold_dict, validate_fold, write_all
 from pmt_lab.design.targets import hex_disk
+from pmt_lab.drivers.printer.anycubic import read_photon
+from pmt_lab.drivers.printer.profiles import get_profile
 from tests.design.helpers import small_design
 
 
@@ -55,8 +57,13 @@ def test_fold_validator_finds_problems() -> None:
 
 def test_write_all_files(tmp_path: Path) -> None:
     d = small_design("saddle", "full")
-    written = write_all(d, tmp_path)
-    assert written["job"] is None
+    written = write_all(d, tmp_path, exposure=86.0)
+    job = read_photon(Path(str(written["job"])).read_bytes())
+    profile = get_profile("photon-mono-2")
+    assert profile.from_file_grid(job.layer_image(0)).astype(bool).tolist() == (
+        d.raster.pixels.tolist()
+    )  # the LCD shows exactly the design's bitmap
+    assert job.layers[0].exposure_time == 86.0 and Path(str(written["job"])).suffix == ".pm3n"
     files = {k: str(v) for k, v in written.items() if v is not None}
     with Image.open(files["png"]) as png:
         assert png.mode == "1"
@@ -98,8 +105,7 @@ def test_cli_design_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
     assert payload["printer"] == "photon-mono-2"
     assert payload["solver"]["developability_residual_rad"] < 1e-9
     assert set(payload["files"]) == {"png", "fold", "svg", "job", "report"}
-    assert payload["files"]["job"] is None
-    for key in ("png", "fold", "svg", "report"):
+    for key in ("png", "fold", "svg", "job", "report"):
         assert Path(payload["files"][key]).is_file()
     assert "design:" in err  # progress on stderr
 

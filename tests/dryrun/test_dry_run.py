@@ -52,6 +52,7 @@ def test_dry_run_json_contract_and_records(
         "wall_seconds",
     } <= out.keys()
     assert out["status"] == "completed" and out["evaluation"] is None
+    assert out["bitmap"].startswith("dome design, none perimeter")
     assert [s["name"] for s in out["steps"]] == STEPS
     by_name = {s["name"]: s for s in out["steps"]}
     assert by_name["exposure"]["protocol_seconds"] == 85.0
@@ -79,7 +80,7 @@ def test_killed_at_random_instants_and_resumed_loses_and_duplicates_nothing(
     env = {**os.environ, "PMT_LAB_DATABASE__URL": url}
     rng = np.random.default_rng(20261213)
     kills = 0
-    command = [*PMT_LAB, "dry-run", "--seed", "5"]
+    command = [*PMT_LAB, "dry-run", "--seed", "5", "--target", "calibration-pattern"]
     # First mid-swelling, mid-exposure and mid-post-cure, then after a seeded number of
     # progress lines (the child is mid-work whenever the line arrives).
     swelling, exposure, postcure = (

@@ -46,7 +46,13 @@ async def _dry_run_with(
 
         run.listeners.append(listener)
 
-    result = await run_dry(db, settings, ACTOR, config=DryRunConfig(seed=1), on_start=on_start)
+    result = await run_dry(
+        db,
+        settings,
+        ACTOR,
+        config=DryRunConfig(seed=1, target="calibration-pattern"),
+        on_start=on_start,
+    )
     assert result.status == "completed"
     return db, result.run_id, statuses, holder["station"]
 
