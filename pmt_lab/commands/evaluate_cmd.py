@@ -14,10 +14,7 @@ from pathlib import Path
 from typing import Any
 
 from pmt_lab.commands.common import add_json_option
-from pmt_lab.errors import BadInputError
-
-#: Target names the design module will provide; until it lands, a mesh file is needed.
-BUILTIN_TARGETS = ("dome", "saddle", "gyroid")
+from pmt_lab.design.targets import BUILTIN_TARGETS
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -33,7 +30,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         ),
     )
     parser.add_argument("scan", help="scan mesh file (STL, PLY or OBJ), mm")
-    parser.add_argument("target", help="target mesh file (STL, PLY or OBJ), mm")
+    parser.add_argument(
+        "target", help="target mesh file (STL, PLY or OBJ), mm, or dome, saddle or gyroid"
+    )
     parser.add_argument(
         "--out",
         metavar="DIR",
@@ -67,12 +66,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.set_defaults(handler=run)
 
 
-def _target(name: str) -> str:
+def _target(name: str) -> Any:
+    """A mesh file's path, or the design module's built-in target (a mesh) of that name."""
     if name in BUILTIN_TARGETS and not Path(name).exists():
-        raise BadInputError(
-            f"built-in target {name!r} is not available in this build yet; pass the target "
-            "as a mesh file (STL, PLY or OBJ)"
-        )
+        import trimesh
+
+        from pmt_lab.design.targets import builtin_target
+
+        target = builtin_target(name)
+        return trimesh.Trimesh(target.vertices, target.faces, process=False)
     return name
 
 
@@ -82,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     from pmt_lab.evaluation.maps import write_outputs
 
     target = _target(args.target)
-    sys.stderr.write(f"pmt-lab: evaluating {args.scan} against {target} ...\n")
+    sys.stderr.write(f"pmt-lab: evaluating {args.scan} against {args.target} ...\n")
     result = evaluate(
         args.scan,
         target,

@@ -104,7 +104,28 @@ def test_scan_in_metres_exits_2(files, tmp_path: Path, capsys) -> None:
     assert "looks like metres" in capsys.readouterr().err
 
 
-def test_builtin_target_name_is_explained(files, capsys) -> None:
-    scan, _ = files
-    assert main(["evaluate", str(scan), "gyroid"]) == 2
-    assert "pass the target as a mesh file" in capsys.readouterr().err
+def test_builtin_target_name(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A scan of the built-in dome, moved rigidly, evaluates against ``dome`` by name."""
+    import json
+
+    import numpy as np
+    import trimesh
+
+    from pmt_lab.cli import main
+    from pmt_lab.design.targets import builtin_target
+
+    dome = builtin_target("dome")
+    moved = trimesh.Trimesh(dome.vertices, dome.faces, process=False)
+    moved.apply_transform(trimesh.transformations.rotation_matrix(0.3, [0, 0, 1]))  # type: ignore[no-untyped-call]
+    moved.apply_translation([5.0, -2.0, 1.0])
+    scan = tmp_path / "scan.stl"
+    moved.export(scan)
+    assert main(["evaluate", str(scan), "dome", "--out", str(tmp_path / "out"), "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["mean_deviation_mm"] < 1e-3
+    assert out["diagonal_mm"] == pytest.approx(dome.diagonal, rel=1e-6)
+    assert np.allclose(
+        np.asarray(out["pose"]["rotation"]) @ np.asarray(out["pose"]["rotation"]).T,
+        np.eye(3),
+        atol=1e-9,
+    )
