@@ -36,6 +36,15 @@ from pmt_lab.drivers.errors import (
 
 logger = logging.getLogger(__name__)
 
+try:  # a pty whose other end is gone fails in tcdrain with termios.error, not OSError
+    import termios
+
+    PORT_ERRORS: tuple[type[BaseException], ...] = (serial.SerialException, OSError, termios.error)
+except ImportError:  # Windows
+    PORT_ERRORS = (serial.SerialException, OSError)
+"""What a lost serial port (or pty) raises from pyserial."""
+
+
 T = TypeVar("T")
 
 MAX_MESSAGE = 64 * 1024
@@ -244,7 +253,7 @@ class SerialTransport(WorkerTransport):
             port.flush()
         except serial.SerialTimeoutException as exc:
             raise self._lost(exc) from None
-        except (serial.SerialException, OSError) as exc:
+        except PORT_ERRORS as exc:
             raise self._lost(exc) from None
 
     async def write(self, data: bytes) -> None:
@@ -268,7 +277,7 @@ class SerialTransport(WorkerTransport):
                 port.timeout = remaining
                 waiting = port.in_waiting
                 chunk = port.read(max(1, waiting))
-            except (serial.SerialException, OSError) as exc:
+            except PORT_ERRORS as exc:
                 raise self._lost(exc) from None
             if chunk:
                 self._buffer += chunk
@@ -289,7 +298,7 @@ class SerialTransport(WorkerTransport):
                 waiting = port.in_waiting
                 if waiting:
                     dropped += port.read(waiting)
-            except (serial.SerialException, OSError) as exc:
+            except PORT_ERRORS as exc:
                 raise self._lost(exc) from None
         return dropped
 

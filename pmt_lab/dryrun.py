@@ -44,7 +44,7 @@ from pmt_lab.errors import BadInputError
 from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
 from pmt_lab.protocols.operator import MeasurementRequest, Request, ScriptedOperator
 from pmt_lab.protocols.pmt import PMT_PROTOCOL, PROTOCOLS, MeasureStep, PMTParameters
-from pmt_lab.station import Station, simulated_station
+from pmt_lab.station import Station, StationEvaluator, simulated_station
 
 logger = logging.getLogger(__name__)
 
@@ -346,6 +346,12 @@ async def run_dry(
                 operator=ScriptedOperator(),
             )
         technician = ScriptedTechnician(station, config.seed)
+        if config.target != "calibration-pattern":
+            with db.read() as session:
+                row = session.get(Run, run.run_id)
+                assert row is not None and row.sample_id is not None
+                run_sample = row.sample_id
+            station.evaluator = StationEvaluator(db, run_sample, config.target, actor)
         swelling = run.state.steps.get("swelling")
         if swelling is not None and "immersed_at" in swelling.data:
             technician.immersed_at = float(swelling.data["immersed_at"])

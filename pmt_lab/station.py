@@ -26,6 +26,9 @@ from numpy.typing import NDArray
 
 from pmt_lab.clock import Clock, VirtualClock
 from pmt_lab.config import Settings
+from pmt_lab.db import Database
+from pmt_lab.db.models import Evaluation, Scan
+from pmt_lab.db.repository import Actor, store_file
 from pmt_lab.drivers.balance import WeightReading
 from pmt_lab.drivers.connect import balance_from_config, lamp_from_config, radiometer_from_config
 from pmt_lab.drivers.dc2200 import ThorlabsDC2200
@@ -189,6 +192,8 @@ class Station:
     devices: list[DeviceStatus] = field(default_factory=list)
     bench: SimulatedBench | None = None
     """The simulated bench (simulators and their drivers); ``None`` at a real station."""
+    evaluator: StationEvaluator | None = None
+    """Scores scans of the run's sample, once the run knows its sample and target."""
     _stack: contextlib.AsyncExitStack = field(default_factory=contextlib.AsyncExitStack)
 
     async def safe_state(self) -> None:
@@ -259,7 +264,7 @@ async def open_real_station(
         False,
         devices,
         None,
-        stack,
+        _stack=stack,
     )
 
 
@@ -308,3 +313,88 @@ async def simulated_station(
             yield station
         finally:
             await station.safe_state()
+
+
+class StationEvaluator:
+    """Evaluates a sample's scan against its design's target and stores both.
+
+    Parameters
+    ----------
+    db
+        The sample database (scan, evaluation rows and files in its file store).
+    sample_id
+        The sample the scan belongs to.
+    target
+        A built-in target name or a target mesh file.
+    actor
+        Operator and station recorded with the rows.
+    """
+
+    def __init__(self, db: Database, sample_id: int, target: str, actor: Actor) -> None:
+        self.db = db
+        self.sample_id = sample_id
+        self.target = target
+        self.actor = actor
+
+    async def evaluate_scan(self, path: str) -> dict[str, object]:
+        """Import, evaluate and store (on a worker thread); return the summary."""
+        return await asyncio.to_thread(self._evaluate, path)
+
+    def _evaluate(self, path: str) -> dict[str, object]:
+        import trimesh
+
+        from pmt_lab.design.targets import BUILTIN_TARGETS, builtin_target
+        from pmt_lab.evaluation import evaluate
+        from pmt_lab.evaluation.maps import write_outputs
+
+        target: Any = self.target
+        if self.target in BUILTIN_TARGETS:
+            built = builtin_target(self.target)
+            target = trimesh.Trimesh(built.vertices, built.faces, process=False)
+        result = evaluate(path, target)
+        with tempfile.TemporaryDirectory() as tmp:
+            files = write_outputs(result, tmp)
+            with self.db.write() as session:
+                hashes = {
+                    role: store_file(
+                        session,
+                        self.db.store,
+                        Path(p).read_bytes(),
+                        f"evaluation-{role}",
+                        Path(p).name,
+                    )
+                    for role, p in files.items()
+                }
+                scan_hash = store_file(
+                    session, self.db.store, Path(path).read_bytes(), "scan", Path(path).name
+                )
+                summary = result.as_dict(files)
+                scan = Scan(
+                    sample_id=self.sample_id,
+                    file_sha256=scan_hash,
+                    vertex_count=int(len(result.scan_mesh.vertices)),
+                    face_count=int(len(result.scan_mesh.faces)),
+                    operator=self.actor.operator,
+                    station=self.actor.station,
+                )
+                session.add(scan)
+                session.flush()
+                row = Evaluation(
+                    scan_id=scan.id,
+                    target=str(self.target),
+                    pose=summary["pose"],
+                    diagonal_mm=summary["diagonal_mm"],
+                    mean_deviation_mm=summary["mean_deviation_mm"],
+                    max_deviation_mm=summary["max_deviation_mm"],
+                    mean_deviation_pct=summary["mean_deviation_pct"],
+                    max_deviation_pct=summary["max_deviation_pct"],
+                    rms_deviation_mm=summary["rms_deviation_mm"],
+                    shells={"shells": summary["shells"]},
+                    files=hashes,
+                    operator=self.actor.operator,
+                    station=self.actor.station,
+                )
+                session.add(row)
+                session.flush()
+                summary["evaluation_id"] = row.id
+        return summary

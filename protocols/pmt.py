@@ -392,19 +392,35 @@ class PostCureStep(Step):
 
 
 class ScanStep(Step):
-    """Ask for the scan (STL) of the cured film."""
+    """Ask for the scan (STL) of the cured film and evaluate it against the target."""
 
     name = "scan"
-    title = "Scan"
+    title = "Scan and evaluation"
 
     async def run(self, ctx: StepContext) -> None:
-        """Record the scan file the operator names (evaluation comes later)."""
+        """Record the scan file, then (when the station can) its deviation from the target."""
         if not _params(ctx).scan:
             await ctx.event("scan.skipped", reason="scan disabled for this run")
             return
-        path = await ctx.enter_text("scan/file", "Scan the film and give the STL file's path")
-        await ctx.checkpoint(scan_file=path)
-        await ctx.event("scan.named", file=path)
+        if "scan_file" not in ctx.data:
+            path = await ctx.enter_text("scan/file", "Scan the film and give the STL file's path")
+            await ctx.checkpoint(scan_file=path)
+            await ctx.event("scan.named", file=path)
+        evaluator = _devices(ctx).evaluator
+        if evaluator is None:
+            await ctx.event("evaluation.skipped", reason="no target to compare the scan with")
+            return
+        summary = await evaluator.evaluate_scan(str(ctx.data["scan_file"]))
+        keys = (
+            "evaluation_id",
+            "diagonal_mm",
+            "mean_deviation_mm",
+            "mean_deviation_pct",
+            "max_deviation_mm",
+            "max_deviation_pct",
+            "rms_deviation_mm",
+        )
+        await ctx.event("scan.evaluated", **{k: summary.get(k) for k in keys})
 
 
 def build_steps(params: BaseModel) -> list[Step]:

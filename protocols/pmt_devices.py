@@ -75,6 +75,15 @@ class ExposurePrinter(Protocol):
         ...
 
 
+class ScanEvaluator(Protocol):
+    """Scores a scanned film against its target and keeps the result with the sample."""
+
+    async def evaluate_scan(self, path: str) -> dict[str, object]:
+        """Import the scan at ``path``, evaluate it, store it; return the ``evaluate``
+        summary (``mean_deviation_pct``, ``max_deviation_pct``, …)."""
+        ...
+
+
 class PMTDevices(Protocol):
     """Everything the PMT protocol touches."""
 
@@ -82,6 +91,8 @@ class PMTDevices(Protocol):
     lamp: CureLamp
     radiometer: IrradianceMeter
     printer: ExposurePrinter
+    evaluator: ScanEvaluator | None
+    """``None`` when the station has nothing to compare a scan with."""
 
     async def safe_state(self) -> None:
         """Lamp off (verified) and every other device idle."""

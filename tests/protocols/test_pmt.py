@@ -85,6 +85,7 @@ class FakeStation:
         self.lamp = FakeLamp()
         self.radiometer = FakeRadiometer(self.lamp, clock, warmup)
         self.printer = FakePrinter()
+        self.evaluator: object | None = None
         self.safe_calls = 0
 
     async def safe_state(self) -> None:
@@ -275,3 +276,34 @@ def test_every_parameter_is_documented() -> None:
     doc = (Path(__file__).resolve().parents[2] / "docs" / "protocol.md").read_text()
     for name in PMTParameters.model_fields:
         assert f"| `{name}` |" in doc, name
+
+
+async def test_scan_is_evaluated_against_the_target_and_stored(
+    db: Database, tmp_path: Path
+) -> None:
+    import trimesh
+
+    from pmt_lab.db.models import Evaluation, Scan
+    from pmt_lab.design.targets import builtin_target
+    from pmt_lab.station import StationEvaluator
+
+    dome = builtin_target("dome")
+    scanned = trimesh.Trimesh(dome.vertices + [3.0, 1.0, -2.0], dome.faces, process=False)
+    scan_path = tmp_path / "film.stl"
+    scanned.export(scan_path)
+    clock = VirtualClock()
+    station = FakeStation(clock)
+    station.evaluator = StationEvaluator(db, 1, "dome", ACTOR)
+    operator = ScriptedOperator(measure_default=_lengths, answers={"scan/file": str(scan_path)})
+    run = ProtocolRun.create(
+        PMT_PROTOCOL, PMTParameters(), db, ACTOR, 1, clock=clock, devices=station, operator=operator
+    )
+    assert await run.execute() == "completed"
+    with db.read() as session:
+        (evaluation,) = session.scalars(select(Evaluation)).all()
+        scan = session.get(Scan, evaluation.scan_id)
+        event = session.scalars(select(Event).where(Event.kind == "scan.evaluated")).one()
+    assert scan is not None and scan.sample_id == 1
+    assert evaluation.mean_deviation_mm < 1e-3 and evaluation.target == "dome"
+    assert event.payload["evaluation_id"] == evaluation.id
+    assert db.store.read_bytes(scan.file_sha256) == scan_path.read_bytes()
