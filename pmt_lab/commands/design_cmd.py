@@ -9,11 +9,9 @@ import time
 from pathlib import Path
 
 from pmt_lab.commands.common import add_json_option
-from pmt_lab.design.exports import write_all
 from pmt_lab.design.materials import PERIMETER_MODES
-from pmt_lab.design.pipeline import DesignParameters, design
 from pmt_lab.design.printer import DEFAULT_PRINTER, PRINTERS
-from pmt_lab.design.targets import BUILTIN_TARGETS, builtin_target, load_target, remesh
+from pmt_lab.design.targets import BUILTIN_TARGETS
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -52,6 +50,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 def run(args: argparse.Namespace) -> int:
     """Run one design and write its files."""
+    # The solver and exporters load scipy, shapely and trimesh: only when designing.
+    from pmt_lab.design.exports import write_all
+    from pmt_lab.design.pipeline import DesignParameters, design
+    from pmt_lab.design.targets import builtin_target, load_target, remesh
+
     start = time.perf_counter()
 
     def progress(message: str) -> None:
