@@ -15,7 +15,7 @@ from typing import Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
-from pmt_lab.protocols.engine import ProtocolDefinition, Step, StepContext
+from pmt_lab.protocols.engine import ProtocolDefinition, RunAborted, Step, StepContext
 from pmt_lab.protocols.mass_constancy import MassConstancy
 from pmt_lab.protocols.operator import MeasurementRequest
 from pmt_lab.protocols.pmt_devices import PMTDevices
@@ -183,8 +183,6 @@ class SwellingStep(Step):
                     await ctx.enter_text(f"swelling/accept/{n}", "Why accept it as constant?")
                     return
                 if choice == "abort":
-                    from pmt_lab.protocols.engine import RunAborted
-
                     raise RunAborted(f"swelling not constant: {verdict.reason}")
 
 

@@ -307,3 +307,38 @@ async def test_scan_is_evaluated_against_the_target_and_stored(
     assert evaluation.mean_deviation_mm < 1e-3 and evaluation.target == "dome"
     assert event.payload["evaluation_id"] == evaluation.id
     assert db.store.read_bytes(scan.file_sha256) == scan_path.read_bytes()
+
+
+@pytest.mark.parametrize(
+    ("choice", "status"), [("accept as constant", "completed"), ("abort", "aborted")]
+)
+async def test_swelling_past_its_maximum_hands_the_decision_over(
+    db: Database, choice: str, status: str
+) -> None:
+    clock = VirtualClock()
+    station = FakeStation(clock)
+    station.balance.tau = 100 * H  # far from equilibrium: never constant in time
+    operator = ScriptedOperator(
+        measure_default=_lengths,
+        answers={
+            "swelling/overdue/*": choice,
+            "swelling/accept/*": "lab decision: good enough",
+            "scan/file": "film.stl",
+        },
+    )
+    params = PMTParameters(swelling_min=H, swelling_max=2 * H)
+    run = ProtocolRun.create(
+        PMT_PROTOCOL, params, db, ACTOR, 1, clock=clock, devices=station, operator=operator
+    )
+    assert await run.execute() == status
+    overdue = [k for k in operator.keys() if k.startswith("swelling/overdue/")]
+    assert overdue == ["swelling/overdue/3"]  # weighings at 0.5, 1, 1.5, 2 h: the 4th is due
+    with db.read() as session:
+        verdicts = [
+            e.payload["state"]
+            for e in session.scalars(
+                select(Event).where(Event.kind == "mass_constancy").order_by(Event.id)
+            )
+        ]
+    assert verdicts == ["swelling", "swelling", "swelling", "overdue"]
+    assert not station.lamp.on
