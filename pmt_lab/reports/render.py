@@ -5,8 +5,14 @@ from __future__ import annotations
 import csv
 import io
 import json
+from dataclasses import asdict
+from typing import TYPE_CHECKING
 
+from pmt_lab.reports.deviations import SpecimenDeviation
 from pmt_lab.reports.tables import Summary, Table1, Table2
+
+if TYPE_CHECKING:
+    from pmt_lab.evaluation.figures import DeviationRow
 
 FORMATS = ("text", "csv", "json")
 
@@ -114,3 +120,43 @@ def table1_json(table: Table1) -> str:
 def table2_json(table: Table2) -> str:
     """The CLI contract: swelling_ratio, shrinkage_ratio → {irr, non}; strain_differential."""
     return json.dumps(table.as_dict())
+
+
+def _deviation_rows(rows: list[SpecimenDeviation]) -> list[DeviationRow]:
+    from pmt_lab.evaluation.figures import DeviationRow
+
+    return [
+        DeviationRow(
+            r.sample,
+            r.target,
+            r.perimeter,
+            r.mean_mm,
+            r.mean_pct,
+            r.max_mm,
+            r.max_pct,
+            r.shells_pct,
+        )
+        for r in rows
+    ]
+
+
+def deviations_text(rows: list[SpecimenDeviation]) -> str:
+    """The deviation table as aligned text (mm and % of the target's diagonal)."""
+    from pmt_lab.evaluation.figures import deviation_table, format_table
+
+    if not rows:
+        return "no evaluated scans yet"
+    return format_table(deviation_table(_deviation_rows(rows)))
+
+
+def deviations_csv(rows: list[SpecimenDeviation]) -> str:
+    """The deviation table as CSV (same columns as the text)."""
+    from pmt_lab.evaluation.figures import deviation_table
+
+    return _csv([list(r) for r in deviation_table(_deviation_rows(rows))])
+
+
+def deviations_json(rows: list[SpecimenDeviation]) -> str:
+    """``{"specimens": [{sample, target, perimeter, mean_mm, mean_pct, max_mm, max_pct,
+    shells_pct}]}``."""
+    return json.dumps({"specimens": [asdict(r) for r in rows]})

@@ -279,7 +279,7 @@ def test_every_parameter_is_documented() -> None:
 
 
 async def test_scan_is_evaluated_against_the_target_and_stored(
-    db: Database, tmp_path: Path
+    db: Database, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     import trimesh
 
@@ -307,6 +307,23 @@ async def test_scan_is_evaluated_against_the_target_and_stored(
     assert evaluation.mean_deviation_mm < 1e-3 and evaluation.target == "dome"
     assert event.payload["evaluation_id"] == evaluation.id
     assert db.store.read_bytes(scan.file_sha256) == scan_path.read_bytes()
+
+    import json
+
+    from pmt_lab.cli import main
+
+    url = db.engine.url.render_as_string(hide_password=False)
+    capsys.readouterr()
+    assert main(["report", "deviations", "--db", url, "--format", "json"]) == 0
+    (row,) = json.loads(capsys.readouterr().out)["specimens"]
+    assert row["sample"] == "S1" and row["target"] == "dome"
+    assert row["mean_mm"] == pytest.approx(evaluation.mean_deviation_mm)
+    assert row["shells_pct"] and all(v is None or v < 0.01 for v in row["shells_pct"])
+    assert main(["report", "deviations", "--db", url]) == 0
+    text = capsys.readouterr().out
+    assert "mean (%)" in text and "S1" in text and "0-2 mm (%)" in text
+    assert main(["report", "deviations", "--db", url, "--format", "csv"]) == 0
+    assert capsys.readouterr().out.splitlines()[0].startswith("sample,target,perimeter")
 
 
 @pytest.mark.parametrize(

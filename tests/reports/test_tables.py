@@ -124,3 +124,11 @@ def test_empty_database_reports_dashes(tmp_path: Path, capsys) -> None:
     assert main(["report", "table2", "--db", url, "--format", "json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["strain_differential"] == {"mean": None, "sd": None, "n": 0}
+
+
+def test_deviation_report_on_an_empty_database(tmp_path: Path, capsys) -> None:
+    url = f"sqlite:///{tmp_path / 'empty.sqlite'}"
+    assert main(["report", "deviations", "--db", url]) == 0
+    assert capsys.readouterr().out.strip() == "no evaluated scans yet"
+    assert main(["report", "deviations", "--db", url, "--format", "json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {"specimens": []}
