@@ -352,10 +352,7 @@ def _describe_error(
 
 
 def _env_values() -> dict[str, Any]:
-    class _Probe(Settings):
-        pass
-
-    source = EnvSettingsSource(_Probe, env_prefix=ENV_PREFIX, env_nested_delimiter="__")
+    source = EnvSettingsSource(Settings, env_prefix=ENV_PREFIX, env_nested_delimiter="__")
     values = source()
     return {k: v for k, v in values.items() if k in Settings.model_fields}
 

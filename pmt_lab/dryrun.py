@@ -44,6 +44,7 @@ from pmt_lab.errors import BadInputError
 from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
 from pmt_lab.protocols.operator import MeasurementRequest, Request, ScriptedOperator
 from pmt_lab.protocols.pmt import PMT_PROTOCOL, PROTOCOLS, MeasureStep, PMTParameters
+from pmt_lab.protocols.recorder import RunState
 from pmt_lab.station import Station, StationEvaluator, simulated_station
 
 logger = logging.getLogger(__name__)
@@ -281,7 +282,8 @@ def _new_sample(db: Database, actor: Actor) -> tuple[int, str]:
         return sample.id, sample.label
 
 
-def _config_of(db: Database, run_id: int) -> DryRunConfig:
+def resume_config(db: Database, run_id: int) -> DryRunConfig:
+    """The configuration a dry run was started with (for ``runs resume``)."""
     with db.read() as session:
         event = session.scalars(
             select(Event).where(Event.run_id == run_id, Event.kind == CONFIG_EVENT)
@@ -390,16 +392,7 @@ def summarise(db: Database, run_id: int, status: str, wall: float, bitmap: str) 
         assert run is not None
         sample = session.get(Sample, run.sample_id)
         assert sample is not None
-        steps = [
-            {
-                "name": name,
-                "status": s.get("status"),
-                "protocol_seconds": None
-                if s.get("finished_at") is None
-                else round(s["finished_at"] - s["started_at"], 3),
-            }
-            for name, s in (run.state or {}).get("steps", {}).items()
-        ]
+        steps = RunState.model_validate(run.state or {}).step_summaries()
         measurements = session.scalars(select(Measurement).where(Measurement.run_id == run_id))
         rows = list(measurements)
         exposure_event = session.scalars(
@@ -424,8 +417,3 @@ def summarise(db: Database, run_id: int, status: str, wall: float, bitmap: str) 
         table1,
         bitmap,
     )
-
-
-def resume_config(db: Database, run_id: int) -> DryRunConfig:
-    """The configuration a dry run was started with (for ``runs resume``)."""
-    return _config_of(db, run_id)

@@ -65,6 +65,23 @@ class RunState(BaseModel):
         """Return (creating if needed) the state of step ``name``."""
         return self.steps.setdefault(name, StepState())
 
+    def step_summaries(self) -> list[dict[str, Any]]:
+        """``[{name, status, attempts, protocol_seconds}]`` in step order, for reports.
+
+        ``protocol_seconds`` is the finished attempt's duration, ``None`` until it ends.
+        """
+        return [
+            {
+                "name": name,
+                "status": s.status,
+                "attempts": s.attempts,
+                "protocol_seconds": None
+                if s.finished_at is None or s.started_at is None
+                else round(s.finished_at - s.started_at, 3),
+            }
+            for name, s in self.steps.items()
+        ]
+
 
 @dataclass
 class MeasurementRecord:

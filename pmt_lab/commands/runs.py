@@ -11,6 +11,7 @@ from sqlalchemy import select
 from pmt_lab.commands.common import add_db_option, add_json_option, open_db_from_args
 from pmt_lab.db.models import Event, Run, Sample
 from pmt_lab.errors import BadInputError
+from pmt_lab.protocols.recorder import RunState
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -81,20 +82,7 @@ def run_show(args: argparse.Namespace) -> int:
             raise BadInputError(f"no run {args.run_id}; see `pmt-lab runs list`")
         sample = session.get(Sample, run.sample_id) if run.sample_id else None
         payload = _summary(run, sample.label if sample else None)
-        steps = (run.state or {}).get("steps", {})
-        payload["steps"] = [
-            {
-                "name": name,
-                "status": s.get("status"),
-                "attempts": s.get("attempts"),
-                "protocol_seconds": (
-                    None
-                    if s.get("finished_at") is None or s.get("started_at") is None
-                    else round(s["finished_at"] - s["started_at"], 3)
-                ),
-            }
-            for name, s in steps.items()
-        ]
+        payload["steps"] = RunState.model_validate(run.state or {}).step_summaries()
         payload["parameters"] = run.parameters
         payload["events"] = [
             {"time": e.time.isoformat(), "step": e.step, "kind": e.kind, "payload": e.payload}
