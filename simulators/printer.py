@@ -16,10 +16,13 @@ from __future__ import annotations
 import asyncio
 import hashlib
 import logging
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from datetime import datetime
 from pathlib import Path
 from typing import Literal
+
+import numpy as np
+from numpy.typing import NDArray
 
 from pmt_lab.clock import Clock
 from pmt_lab.drivers.errors import PrinterError, PrinterFileError
@@ -43,6 +46,9 @@ class ExposedLayer:
     lit_pixels: int
     image_sha256: str
     """SHA-256 of the decoded (resolution_y, resolution_x) uint8 pixels."""
+    pixels: NDArray[np.uint8] | None = field(default=None, compare=False, repr=False)
+    """The decoded panel image, shape (resolution_y, resolution_x), as the LCD showed it
+    (what the film under it received; the film simulator morphs from it)."""
 
 
 @dataclass(frozen=True)
@@ -125,6 +131,14 @@ class PrinterSimulator:
         PrinterFileError
             The printer would refuse the file (``code`` says why).
         """
+        digest, images = self._read(filename)
+        return digest, [
+            (exposure, int((image > 0).sum()), hashlib.sha256(image.tobytes()).hexdigest())
+            for exposure, image in images
+        ]
+
+    def _read(self, filename: str) -> tuple[str, list[tuple[float, NDArray[np.uint8]]]]:
+        """The file's hash and each layer's (exposure time in s, decoded panel image)."""
         path = self.folder / filename
         try:
             data = path.read_bytes()
@@ -132,31 +146,21 @@ class PrinterSimulator:
             raise PrinterFileError(f"cannot read {filename}: {exc}", "READ") from None
         digest = hashlib.sha256(data).hexdigest()
         width, height = self.profile.resolution_x, self.profile.resolution_y
-        layers: list[tuple[float, int, str]] = []
         if path.suffix.lower() == ".sl1":
             job = read_sl1(data)
             self._check_resolution(job.resolution_x, job.resolution_y)
-            for i, image in enumerate(job.layers):
-                exposure = job.bottom_exposure_time if i == 0 else job.exposure_time
-                pixels = image.tobytes()
-                layers.append(
-                    (exposure, int((image > 0).sum()), hashlib.sha256(pixels).hexdigest())
-                )
-            return digest, layers
+            return digest, [
+                (job.bottom_exposure_time if i == 0 else job.exposure_time, image)
+                for i, image in enumerate(job.layers)
+            ]
         photon = read_photon(data)
         self._check_resolution(photon.resolution_x, photon.resolution_y)
         if photon.version > {"pm3n": 517, "pwmb": 517}.get(self.profile.file_format, 516):
             raise PrinterFileError(f"file version {photon.version} is too new", "VERSION")
-        for i, layer in enumerate(photon.layers):
-            image = decode_pw0(photon.layer_rle(i), width, height)
-            layers.append(
-                (
-                    layer.exposure_time,
-                    layer.non_zero_pixels,
-                    hashlib.sha256(image.tobytes()).hexdigest(),
-                )
-            )
-        return digest, layers
+        return digest, [
+            (layer.exposure_time, decode_pw0(photon.layer_rle(i), width, height))
+            for i, layer in enumerate(photon.layers)
+        ]
 
     def _check_resolution(self, width: int, height: int) -> None:
         if (width, height) != (self.profile.resolution_x, self.profile.resolution_y):
@@ -181,7 +185,7 @@ class PrinterSimulator:
         if filename not in self.files():
             raise PrinterError(f"{filename} is not on the USB stick", "NO_FILE")
         try:
-            digest, layers = self.load(filename)
+            digest, images = self._read(filename)
         except PrinterFileError as exc:
             self.rejections.append(Rejection(filename, exc.code or "FILE", exc.detail))
             logger.info("[printer-sim] refused %s: %s", filename, exc.detail)
@@ -190,9 +194,13 @@ class PrinterSimulator:
         try:
             started_at, t0 = self.clock.now(), self.clock.monotonic()
             exposed = []
-            for i, (exposure, lit, pixel_hash) in enumerate(layers):
+            for i, (exposure, image) in enumerate(images):
                 await self.clock.sleep(exposure)
-                exposed.append(ExposedLayer(i, exposure, lit, pixel_hash))
+                lit, pixel_hash = (
+                    int((image > 0).sum()),
+                    hashlib.sha256(image.tobytes()).hexdigest(),
+                )
+                exposed.append(ExposedLayer(i, exposure, lit, pixel_hash, image))
             log = ExposureLog(
                 filename=filename,
                 file_sha256=digest,

@@ -57,6 +57,22 @@ async def test_accepted_job_is_exposed_for_its_stored_time(stick: Path) -> None:
     assert printer.exposures == [log]
 
 
+@pytest.mark.parametrize("transform", ["none", "mirror-x", "mirror-y", "rotate-180"])
+async def test_the_panel_image_undone_by_the_profile_is_the_design(
+    stick: Path, transform: str
+) -> None:
+    """What the film receives (the logged panel image, profile transform undone) is the
+    design as seen from above, whatever the machine's orientation."""
+    profile = PROFILE.model_copy(update={"transform": transform})
+    printer = PrinterSimulator(stick, VirtualClock(), profile)
+    job = build_job(profile, bitmap(), 85.0, "sample-1")
+    (stick / job.filename).write_bytes(job.data)
+    log = await printer.press_print(job.filename)
+    pixels = log.layers[0].pixels
+    assert pixels is not None and pixels.shape == PROFILE.shape
+    np.testing.assert_array_equal(profile.from_file_grid(pixels) > 0, bitmap())
+
+
 async def test_sl1_is_read_too(stick: Path) -> None:
     printer = PrinterSimulator(stick, VirtualClock(), PROFILE)
     job = build_job(PROFILE, bitmap(), 80.0, "s", file_format="sl1")
