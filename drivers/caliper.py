@@ -10,7 +10,6 @@ without it, :class:`UsbItnTransport` sends the same request as USB vendor reques
 
 from __future__ import annotations
 
-import asyncio
 import logging
 import math
 import re
@@ -206,6 +205,7 @@ class UsbItnTransport(WorkerTransport):
         self._find = find
         self._device: Any = None
         self._endpoint: Any = None
+        self.target = "USB-ITN cable"
 
     @property
     def is_open(self) -> bool:
@@ -236,18 +236,12 @@ class UsbItnTransport(WorkerTransport):
             raise TransportDisconnectedError(f"cannot claim USB-ITN: {exc}", self.name) from None
         self._device = device
 
-    async def open(self) -> None:
-        """Claim the cable."""
-        if self._device is None:
-            await self._run(self._open_blocking)
-
-    async def close(self) -> None:
-        """Release the cable."""
+    def _close_blocking(self) -> None:
         self._device = None
         self._endpoint = None
-        self._shutdown_executor()
 
     def _write_blocking(self, data: bytes) -> None:
+        """Send the request as vendor request 0x03."""
         if self._device is None:
             raise TransportDisconnectedError("USB-ITN not open", self.name)
         try:
@@ -256,37 +250,16 @@ class UsbItnTransport(WorkerTransport):
             self._device = None
             raise TransportDisconnectedError(f"lost USB-ITN: {exc}", self.name) from None
 
-    async def write(self, data: bytes) -> None:
-        """Send the request as vendor request 0x03."""
-        await self._run(self._write_blocking, data)
-
-    def _read_blocking(self, terminator: bytes, timeout: float) -> bytes:
-        found = self._take(terminator)
-        if found is not None:
-            return found
+    def _read_chunk_blocking(self, remaining: float, terminator: bytes) -> bytes:
+        """One reply packet from the IN endpoint; the reply always ends in CR, so a packet
+        without one counts as the whole message."""
         if self._device is None or self._endpoint is None:
             raise TransportDisconnectedError("USB-ITN not open", self.name)
         try:
-            chunk = bytes(self._endpoint.read(64, timeout=max(1, int(timeout * 1000))))
+            chunk = bytes(self._endpoint.read(64, timeout=max(1, int(remaining * 1000))))
         except Exception as exc:
             if "timeout" in str(exc).lower():
-                raise TransportTimeoutError(f"no reply within {timeout:g} s", self.name) from None
+                raise TransportTimeoutError(f"no reply within {remaining:g} s", self.name) from None
             self._device = None
             raise TransportDisconnectedError(f"lost USB-ITN: {exc}", self.name) from None
-        self._buffer += chunk
-        found = self._take(terminator)
-        if found is None:
-            # The reply always ends in CR; a partial packet counts as the whole message.
-            found, self._buffer = bytes(self._buffer) + terminator, bytearray()
-        return found
-
-    async def read_until(self, terminator: bytes, timeout: float) -> bytes:
-        """Read one reply packet from the IN endpoint."""
-        return await self._run(self._read_blocking, terminator, timeout)
-
-    async def discard_input(self) -> bytes:
-        """Drop buffered bytes."""
-        dropped = bytes(self._buffer)
-        self._buffer.clear()
-        await asyncio.sleep(0)
-        return dropped
+        return chunk if terminator in chunk else chunk + terminator

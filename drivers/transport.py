@@ -117,12 +117,40 @@ class Transport(ABC):
 
 class WorkerTransport(Transport):
     """Base of transports whose blocking calls all run on one dedicated thread (so calls to
-    one port never overlap and never block the event loop)."""
+    one port never overlap and never block the event loop).
+
+    Subclasses supply the blocking hooks: open, close, write, read one chunk of what has
+    arrived (waiting at most the time left), and drain what is pending; the framing loop,
+    the deadline, logging and the worker thread live here, once.
+    """
+
+    target: str
+    """What is connected to (URL or VISA resource), for logs and errors."""
 
     def __init__(self, name: str) -> None:
         super().__init__(name)
         self._executor: ThreadPoolExecutor | None = None
         self._buffer = bytearray()
+
+    @abstractmethod
+    def _open_blocking(self) -> None:
+        """Open the device; raise TransportDisconnectedError when it cannot be opened."""
+
+    @abstractmethod
+    def _close_blocking(self) -> None:
+        """Close the device, swallowing errors of a device that is already gone."""
+
+    @abstractmethod
+    def _write_blocking(self, data: bytes) -> None:
+        """Write ``data`` and wait until it has left the host."""
+
+    @abstractmethod
+    def _read_chunk_blocking(self, remaining: float, terminator: bytes) -> bytes:
+        """Bytes that arrive within ``remaining`` s (possibly none)."""
+
+    def _pending_blocking(self) -> bytes:
+        """Bytes that have arrived but not been read (none for message-based devices)."""
+        return b""
 
     def _ensure_executor(self) -> ThreadPoolExecutor:
         if self._executor is None:
@@ -153,6 +181,57 @@ class WorkerTransport(Transport):
         out = bytes(self._buffer[:end])
         del self._buffer[:end]
         return out
+
+    async def open(self) -> None:
+        """Open on the worker thread (idempotent)."""
+        if self.is_open:
+            return
+        await self._run(self._open_blocking)
+        self._buffer.clear()
+        logger.info("[%s] opened %s", self.name, self.target)
+
+    async def close(self) -> None:
+        """Close and stop the worker thread."""
+        if self._executor is not None:
+            await self._run(self._close_blocking)
+        self._shutdown_executor()
+
+    async def write(self, data: bytes) -> None:
+        """Write ``data`` and wait until it has left the host."""
+        logger.debug("[%s] > %r", self.name, data)
+        await self._run(self._write_blocking, data)
+
+    def _read_until_blocking(self, terminator: bytes, timeout: float) -> bytes:
+        deadline = time.monotonic() + timeout
+        while True:
+            found = self._take(terminator)
+            if found is not None:
+                return found
+            remaining = deadline - time.monotonic()
+            if remaining <= 0:
+                raise TransportTimeoutError(
+                    f"no reply within {timeout:g} s from {self.target}", self.name
+                )
+            self._buffer += self._read_chunk_blocking(remaining, terminator)
+
+    async def read_until(self, terminator: bytes, timeout: float) -> bytes:
+        """Read up to and including ``terminator``, waiting at most ``timeout`` s."""
+        data = await self._run(self._read_until_blocking, terminator, timeout)
+        logger.debug("[%s] < %r", self.name, data)
+        return data
+
+    def _discard_blocking(self) -> bytes:
+        dropped = bytes(self._buffer)
+        self._buffer.clear()
+        return dropped + self._pending_blocking()
+
+    async def discard_input(self) -> bytes:
+        """Drop buffered and pending input (on the worker thread, like every other access to
+        the buffer)."""
+        dropped = await self._run(self._discard_blocking)
+        if dropped:
+            logger.info("[%s] discarded %d stale bytes: %r", self.name, len(dropped), dropped[:80])
+        return dropped
 
 
 Parity = Literal["N", "E", "O", "M", "S"]
@@ -190,6 +269,7 @@ class SerialTransport(WorkerTransport):
     ) -> None:
         super().__init__(name)
         self.url = url
+        self.target = url
         self._settings = {
             "baudrate": baudrate,
             "bytesize": bytesize,
@@ -213,14 +293,6 @@ class SerialTransport(WorkerTransport):
         except (serial.SerialException, OSError, ValueError) as exc:
             raise TransportDisconnectedError(f"cannot open {self.url}: {exc}", self.name) from None
         self._port = port
-        self._buffer.clear()
-
-    async def open(self) -> None:
-        """Open the port on the worker thread (idempotent)."""
-        if self._port is not None:
-            return
-        await self._run(self._open_blocking)
-        logger.info("[%s] opened %s", self.name, self.url)
 
     def _close_blocking(self) -> None:
         port, self._port = self._port, None
@@ -229,12 +301,6 @@ class SerialTransport(WorkerTransport):
                 port.close()
             except Exception:  # a lost device may fail to close; it is closed either way
                 logger.debug("[%s] error while closing %s", self.name, self.url, exc_info=True)
-
-    async def close(self) -> None:
-        """Close the port and stop the worker thread."""
-        if self._executor is not None:
-            await self._run(self._close_blocking)
-        self._shutdown_executor()
 
     def _lost(self, exc: BaseException) -> TransportDisconnectedError:
         logger.warning("[%s] lost %s: %s", self.name, self.url, exc)
@@ -251,63 +317,28 @@ class SerialTransport(WorkerTransport):
         try:
             port.write(data)
             port.flush()
-        except serial.SerialTimeoutException as exc:
+        except PORT_ERRORS as exc:  # a write timeout, too, means the device is gone
             raise self._lost(exc) from None
+
+    def _read_chunk_blocking(self, remaining: float, terminator: bytes) -> bytes:
+        port = self._require_port()
+        try:
+            port.timeout = remaining
+            chunk: bytes = port.read(max(1, port.in_waiting))
         except PORT_ERRORS as exc:
             raise self._lost(exc) from None
+        return chunk
 
-    async def write(self, data: bytes) -> None:
-        """Write ``data`` and wait until it has left the host."""
-        logger.debug("[%s] > %r", self.name, data)
-        await self._run(self._write_blocking, data)
-
-    def _read_until_blocking(self, terminator: bytes, timeout: float) -> bytes:
-        deadline = time.monotonic() + timeout
-        while True:
-            found = self._take(terminator)
-            if found is not None:
-                return found
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                raise TransportTimeoutError(
-                    f"no reply within {timeout:g} s from {self.url}", self.name
-                )
-            port = self._require_port()
-            try:
-                port.timeout = remaining
-                waiting = port.in_waiting
-                chunk = port.read(max(1, waiting))
-            except PORT_ERRORS as exc:
-                raise self._lost(exc) from None
-            if chunk:
-                self._buffer += chunk
-
-    async def read_until(self, terminator: bytes, timeout: float) -> bytes:
-        """Read up to and including ``terminator``, waiting at most ``timeout`` s."""
-        data = await self._run(self._read_until_blocking, terminator, timeout)
-        logger.debug("[%s] < %r", self.name, data)
-        return data
-
-    def _discard_blocking(self) -> bytes:
-        dropped = bytes(self._buffer)
-        self._buffer.clear()
+    def _pending_blocking(self) -> bytes:
         port = self._port
-        if port is not None:
-            try:
-                port.timeout = 0
-                waiting = port.in_waiting
-                if waiting:
-                    dropped += port.read(waiting)
-            except PORT_ERRORS as exc:
-                raise self._lost(exc) from None
-        return dropped
-
-    async def discard_input(self) -> bytes:
-        """Drop buffered and pending input."""
-        dropped = await self._run(self._discard_blocking)
-        if dropped:
-            logger.info("[%s] discarded %d stale bytes: %r", self.name, len(dropped), dropped[:80])
-        return dropped
+        if port is None:
+            return b""
+        try:
+            port.timeout = 0
+            waiting = port.in_waiting
+            return bytes(port.read(waiting)) if waiting else b""
+        except PORT_ERRORS as exc:
+            raise self._lost(exc) from None
 
 
 class VisaTransport(WorkerTransport):
@@ -330,6 +361,7 @@ class VisaTransport(WorkerTransport):
     def __init__(self, resource: str, name: str = "visa", *, backend: str = "@py") -> None:
         super().__init__(name)
         self.resource = resource
+        self.target = resource
         self.backend = backend
         self._manager: Any = None
         self._inst: Any = None
@@ -353,13 +385,6 @@ class VisaTransport(WorkerTransport):
             raise TransportDisconnectedError(
                 f"cannot open {self.resource}: {exc}", self.name
             ) from None
-        self._buffer.clear()
-
-    async def open(self) -> None:
-        """Open the resource (idempotent)."""
-        if self._inst is None:
-            await self._run(self._open_blocking)
-            logger.info("[%s] opened %s", self.name, self.resource)
 
     def _close_blocking(self) -> None:
         inst, self._inst = self._inst, None
@@ -370,12 +395,6 @@ class VisaTransport(WorkerTransport):
                     thing.close()
                 except Exception:
                     logger.debug("[%s] error while closing", self.name, exc_info=True)
-
-    async def close(self) -> None:
-        """Close the resource and stop the worker thread."""
-        if self._executor is not None:
-            await self._run(self._close_blocking)
-        self._shutdown_executor()
 
     def _error(self, exc: Exception) -> TransportError:
         import pyvisa
@@ -400,45 +419,18 @@ class VisaTransport(WorkerTransport):
         except Exception as exc:
             raise self._error(exc) from None
 
-    async def write(self, data: bytes) -> None:
-        """Send one message."""
-        logger.debug("[%s] > %r", self.name, data)
-        await self._run(self._write_blocking, data)
-
-    def _read_until_blocking(self, terminator: bytes, timeout: float) -> bytes:
-        deadline = time.monotonic() + timeout
-        while True:
-            found = self._take(terminator)
-            if found is not None:
-                return found
-            remaining = deadline - time.monotonic()
-            if remaining <= 0:
-                raise TransportTimeoutError(f"no reply within {timeout:g} s", self.name)
-            inst = self._require()
-            try:
-                inst.timeout = max(1, int(remaining * 1000))
-                chunk = inst.read_raw()
-            except Exception as exc:
-                raise self._error(exc) from None
-            self._buffer += chunk
-            if inst.read_termination and not chunk.endswith(terminator):
-                self._buffer += terminator
-
-    async def read_until(self, terminator: bytes, timeout: float) -> bytes:
-        """Read whole messages until one ends with ``terminator``."""
-        data = await self._run(self._read_until_blocking, terminator, timeout)
-        logger.debug("[%s] < %r", self.name, data)
-        return data
-
-    def _discard_blocking(self) -> bytes:
-        dropped = bytes(self._buffer)
-        self._buffer.clear()
-        return dropped
-
-    async def discard_input(self) -> bytes:
-        """Drop buffered input (USBTMC holds no stale bytes between messages); on the worker
-        thread, like every other access to the buffer."""
-        return await self._run(self._discard_blocking)
+    def _read_chunk_blocking(self, remaining: float, terminator: bytes) -> bytes:
+        """One whole message (USBTMC delimits them; a raw socket stops at the newline,
+        which pyvisa strips, so it is put back)."""
+        inst = self._require()
+        try:
+            inst.timeout = max(1, int(remaining * 1000))
+            chunk: bytes = inst.read_raw()
+        except Exception as exc:
+            raise self._error(exc) from None
+        if inst.read_termination and not chunk.endswith(terminator):
+            chunk += terminator
+        return chunk
 
 
 class ScriptMismatch(AssertionError):
