@@ -15,9 +15,9 @@ import math
 import re
 from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
-from types import TracebackType
-from typing import Any, Protocol, Self
+from typing import Any, Protocol
 
+from pmt_lab.drivers.device import AsyncDevice
 from pmt_lab.drivers.errors import (
     GARBLED,
     CaliperError,
@@ -87,7 +87,7 @@ class Caliper(Protocol):
         ...
 
 
-class MitutoyoCaliper:
+class MitutoyoCaliper(AsyncDevice):
     """A USB-ITN (or compatible) caliper readout.
 
     Parameters
@@ -116,18 +116,6 @@ class MitutoyoCaliper:
 
     async def safe_state(self) -> None:
         """Nothing to switch off."""
-
-    async def __aenter__(self) -> Self:
-        await self.open()
-        return self
-
-    async def __aexit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        await self.close()
 
     async def read(self) -> float:
         """Request one reading; return mm."""

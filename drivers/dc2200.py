@@ -16,9 +16,9 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from types import TracebackType
-from typing import Literal, Self
+from typing import Literal
 
+from pmt_lab.drivers.device import AsyncDevice
 from pmt_lab.drivers.errors import LampError, TransportError
 from pmt_lab.drivers.scpi import Identity, ScpiDevice
 from pmt_lab.drivers.transport import Transport
@@ -60,7 +60,7 @@ class LampStatus:
     head_over_temperature: bool
 
 
-class ThorlabsDC2200:
+class ThorlabsDC2200(AsyncDevice):
     """The DC2200 as an async driver.
 
     Parameters
@@ -116,21 +116,6 @@ class ThorlabsDC2200:
     async def close(self) -> None:
         """Close the transport (call :meth:`safe_state` first; the context manager does)."""
         await self.scpi.channel.transport.close()
-
-    async def __aenter__(self) -> Self:
-        await self.open()
-        return self
-
-    async def __aexit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        try:
-            await self.safe_state()
-        finally:
-            await self.close()
 
     async def is_on(self) -> bool:
         """Read the output state back from the controller."""

@@ -21,10 +21,9 @@ import asyncio
 import logging
 import math
 from collections.abc import AsyncGenerator
-from types import TracebackType
-from typing import Self
 
 from pmt_lab.drivers.balance import BalanceInfo, WeightReading
+from pmt_lab.drivers.device import AsyncDevice
 from pmt_lab.drivers.errors import GARBLED, BalanceError, TransportError, wrap_transport_error
 from pmt_lab.drivers.transport import CRLF, LineChannel, Transport
 
@@ -204,7 +203,7 @@ def parse_commands(replies: list[SicsReply]) -> dict[str, int]:
     return commands
 
 
-class MettlerToledoBalance:
+class MettlerToledoBalance(AsyncDevice):
     """An MT-SICS balance. Async; one command in flight; masses in g, times in s.
 
     Parameters
@@ -281,19 +280,6 @@ class MettlerToledoBalance:
             await self.channel.transport.discard_input()
         except TransportError:
             logger.warning("[%s] safe state: balance not reachable", self.name)
-
-    async def __aenter__(self) -> Self:
-        await self.open()
-        return self
-
-    async def __aexit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        await self.safe_state()
-        await self.close()
 
     # ---------------------------------------------------------------- exchanges
 

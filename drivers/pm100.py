@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass
-from types import TracebackType
-from typing import Self
 
+from pmt_lab.drivers.device import AsyncDevice
 from pmt_lab.drivers.errors import GARBLED, RadiometerError, TransportError
 from pmt_lab.drivers.scpi import Identity, ScpiDevice
 from pmt_lab.drivers.transport import Transport
@@ -44,7 +43,7 @@ class IrradianceReading:
     wavelength: float
 
 
-class ThorlabsPM100:
+class ThorlabsPM100(AsyncDevice):
     """A PM100-family meter as an async driver.
 
     Parameters
@@ -129,18 +128,6 @@ class ThorlabsPM100:
             await self.scpi.channel.transport.discard_input()
         except TransportError:
             logger.warning("[%s] safe state: meter not reachable", self.name)
-
-    async def __aenter__(self) -> Self:
-        await self.open()
-        return self
-
-    async def __aexit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        await self.close()
 
     async def power(self) -> float:
         """Measured power in W (``MEAS:POW?``); negative noise below zero is kept."""

@@ -19,10 +19,9 @@ import logging
 import re
 import time
 from collections.abc import AsyncGenerator
-from types import TracebackType
-from typing import Self
 
 from pmt_lab.drivers.balance import BalanceInfo, WeightReading
+from pmt_lab.drivers.device import AsyncDevice
 from pmt_lab.drivers.errors import GARBLED, BalanceError, TransportError, wrap_transport_error
 from pmt_lab.drivers.mt_sics import UNITS_TO_GRAM
 from pmt_lab.drivers.transport import CRLF, LineChannel, Transport
@@ -74,7 +73,7 @@ def parse_sbi_reading(line: str) -> WeightReading:
     return WeightReading(value * UNITS_TO_GRAM[unit], True, unit, line)
 
 
-class SartoriusBalance:
+class SartoriusBalance(AsyncDevice):
     """A Sartorius SBI balance. Masses in g, times in s.
 
     Parameters
@@ -137,18 +136,6 @@ class SartoriusBalance:
             await self.channel.transport.discard_input()
         except TransportError:
             logger.warning("[%s] safe state: balance not reachable", self.name)
-
-    async def __aenter__(self) -> Self:
-        await self.open()
-        return self
-
-    async def __aexit__(
-        self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
-    ) -> None:
-        await self.close()
 
     async def weigh_immediately(self) -> WeightReading:
         """One ``ESC P`` reading, stable or not."""
