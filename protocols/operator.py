@@ -101,7 +101,7 @@ class Operator(Protocol):
 
 
 Answer = float | str | None
-Rule = Callable[[Request], Answer | Awaitable[None]]
+Rule = Callable[[Request], Answer | Awaitable[Answer]]
 
 
 @dataclass
@@ -126,7 +126,7 @@ class ScriptedOperator:
     asked: list[Request] = field(default_factory=list)
     """Every request in the order it was asked."""
 
-    def _lookup(self, request: Request) -> tuple[bool, Answer | Awaitable[None]]:
+    def _lookup(self, request: Request) -> tuple[bool, Answer | Awaitable[Answer]]:
         entry: Answer | Rule = None
         found = False
         if request.key in self.answers:
@@ -189,6 +189,8 @@ class ScriptedOperator:
         """Answer from the script, else a text naming the dry run."""
         self.asked.append(request)
         found, answer = self._lookup(request)
+        if found and inspect.isawaitable(answer):
+            answer = await answer  # what the person does to get the text (scan, then name)
         text = str(answer) if found and answer is not None else "scripted dry run"
         if len(text.strip()) < request.min_length:
             raise OperatorDeclined(f"scripted text for {request.key} is too short")

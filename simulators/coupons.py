@@ -62,6 +62,11 @@ class CouponModel:
             self.sizes[(6, region)] = l2 * SHRINKAGE[region] * float(rng.normal(1.0, RATIO_SCATTER))
         self.thickness = float(rng.normal(*THICKNESS))
 
+    def shrinkage(self, region: str) -> float:
+        """The specimen's true shrinkage ratio of ``region`` (``irr`` rod, ``non`` membrane):
+        dried size over swollen size, Table 1 step 6 over step 2 (dimensionless)."""
+        return self.sizes[(6, region)] / self.sizes[(2, region)]
+
     def read(self, step: int, quantity: str, region: str) -> float:
         """Return a caliper reading in mm of ``quantity`` at Table 1 ``step``."""
         if quantity == "thickness":

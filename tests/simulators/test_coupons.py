@@ -32,3 +32,11 @@ def test_readings_are_seeded_and_noisy() -> None:
     readings = [a.read(1, "length", "irr") for _ in range(50)]
     assert 0 < float(np.std(readings)) < 0.05
     assert 0.25 < a.read(1, "thickness", "non") < 0.41
+
+
+def test_true_shrinkage_is_step_6_over_step_2_near_the_paper() -> None:
+    coupon = CouponModel(7)
+    for region, paper in (("irr", 0.963), ("non", 0.644)):
+        ratio = coupon.shrinkage(region)
+        assert ratio == coupon.sizes[(6, region)] / coupon.sizes[(2, region)]
+        assert abs(ratio - paper) < 0.05
