@@ -18,7 +18,8 @@ from pmt_lab.simulators.scanner import ScanParameterError, scan_surface, write_s
 
 
 def _sphere(radius: float = 20.0) -> trimesh.Trimesh:
-    return trimesh.creation.icosphere(subdivisions=4, radius=radius)
+    sphere: trimesh.Trimesh = trimesh.creation.icosphere(subdivisions=4, radius=radius)
+    return sphere
 
 
 def _square(size: float, z: float, n: int = 8) -> tuple[np.ndarray, np.ndarray]:
