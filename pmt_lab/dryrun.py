@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import asyncio
 import datetime as dt
-import json
 import logging
 import tempfile
 import time
@@ -29,14 +28,13 @@ from sqlalchemy import select
 from pmt_lab.clock import VirtualClock
 from pmt_lab.config import Settings
 from pmt_lab.db import Database
-from pmt_lab.db.models import Design, Event, Measurement, Run, Sample
+from pmt_lab.db.models import Event, Measurement, Run, Sample
 from pmt_lab.db.repository import (
     Actor,
     create_batch,
     create_samples,
     find_batch,
     record_event,
-    store_file,
 )
 from pmt_lab.drivers.printer.calibration import calibration_pattern
 from pmt_lab.drivers.printer.profiles import get_profile
@@ -45,6 +43,7 @@ from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
 from pmt_lab.protocols.operator import MeasurementRequest, Request, ScriptedOperator
 from pmt_lab.protocols.pmt import PMT_PROTOCOL, PROTOCOLS, MeasureStep, PMTParameters
 from pmt_lab.protocols.recorder import RunState
+from pmt_lab.records import store_design
 from pmt_lab.station import Station, StationEvaluator, simulated_station
 
 logger = logging.getLogger(__name__)
@@ -195,45 +194,7 @@ def exposure_bitmap(
     if sample_id is not None:
         with tempfile.TemporaryDirectory() as tmp:
             files = write_all(result, Path(tmp))
-            with db.write() as session:
-                hashes = {
-                    role: store_file(
-                        session,
-                        db.store,
-                        Path(path).read_bytes(),
-                        f"design-{role}",
-                        Path(path).name,
-                    )
-                    for role, path in files.items()
-                    if path
-                }
-                report = json.loads(Path(str(files["report"])).read_text())
-                row = Design(
-                    target=target.name,
-                    parameters=report.get("parameters", {}),
-                    shrink_ratios=report.get("shrink_ratios", {}),
-                    printer_profile=params.printer,
-                    files=hashes,
-                    operator=actor.operator,
-                    station=actor.station,
-                )
-                session.add(row)
-                session.flush()
-                sample = session.get(Sample, sample_id)
-                assert sample is not None
-                sample.design_id = row.id
-                record_event(
-                    session,
-                    actor,
-                    "design.attached",
-                    {
-                        "design_id": row.id,
-                        "target": target.name,
-                        "perimeter": config.perimeter,
-                        "files": hashes,
-                    },
-                    sample_id=sample_id,
-                )
+            store_design(db, actor, result, files, sample_id=sample_id, perimeter=config.perimeter)
     return result.raster.pixels, what
 
 

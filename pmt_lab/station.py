@@ -27,8 +27,7 @@ from numpy.typing import NDArray
 from pmt_lab.clock import Clock, VirtualClock
 from pmt_lab.config import Settings
 from pmt_lab.db import Database
-from pmt_lab.db.models import Evaluation, Scan
-from pmt_lab.db.repository import Actor, store_file
+from pmt_lab.db.repository import Actor
 from pmt_lab.drivers.balance import WeightReading
 from pmt_lab.drivers.connect import balance_from_config, lamp_from_config, radiometer_from_config
 from pmt_lab.drivers.dc2200 import ThorlabsDC2200
@@ -40,6 +39,7 @@ from pmt_lab.drivers.printer.job import build_job
 from pmt_lab.drivers.printer.profiles import PrinterProfile, get_profile
 from pmt_lab.errors import BadInputError
 from pmt_lab.protocols.pmt_devices import JobDelivery
+from pmt_lab.records import store_evaluation
 
 if TYPE_CHECKING:
     from pmt_lab.simulators.bench import SimulatedBench
@@ -354,47 +354,6 @@ class StationEvaluator:
         result = evaluate(path, target)
         with tempfile.TemporaryDirectory() as tmp:
             files = write_outputs(result, tmp)
-            with self.db.write() as session:
-                hashes = {
-                    role: store_file(
-                        session,
-                        self.db.store,
-                        Path(p).read_bytes(),
-                        f"evaluation-{role}",
-                        Path(p).name,
-                    )
-                    for role, p in files.items()
-                }
-                scan_hash = store_file(
-                    session, self.db.store, Path(path).read_bytes(), "scan", Path(path).name
-                )
-                summary = result.as_dict(files)
-                scan = Scan(
-                    sample_id=self.sample_id,
-                    file_sha256=scan_hash,
-                    vertex_count=int(len(result.scan_mesh.vertices)),
-                    face_count=int(len(result.scan_mesh.faces)),
-                    operator=self.actor.operator,
-                    station=self.actor.station,
-                )
-                session.add(scan)
-                session.flush()
-                row = Evaluation(
-                    scan_id=scan.id,
-                    target=str(self.target),
-                    pose=summary["pose"],
-                    diagonal_mm=summary["diagonal_mm"],
-                    mean_deviation_mm=summary["mean_deviation_mm"],
-                    max_deviation_mm=summary["max_deviation_mm"],
-                    mean_deviation_pct=summary["mean_deviation_pct"],
-                    max_deviation_pct=summary["max_deviation_pct"],
-                    rms_deviation_mm=summary["rms_deviation_mm"],
-                    shells={"shells": summary["shells"]},
-                    files=hashes,
-                    operator=self.actor.operator,
-                    station=self.actor.station,
-                )
-                session.add(row)
-                session.flush()
-                summary["evaluation_id"] = row.id
-        return summary
+            return store_evaluation(
+                self.db, self.actor, self.sample_id, str(self.target), path, result, files
+            )

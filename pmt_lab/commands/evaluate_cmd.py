@@ -10,11 +10,21 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from pmt_lab.commands.common import add_json_option
+from pmt_lab.commands.common import (
+    add_db_option,
+    add_json_option,
+    add_operator_option,
+    open_db_from_args,
+)
 from pmt_lab.design.targets import BUILTIN_TARGETS
+
+if TYPE_CHECKING:
+    from pmt_lab.db import Database
+    from pmt_lab.db.repository import Actor
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -62,6 +72,14 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         action="store_true",
         help="report a scan that does not fit the target at all instead of rejecting it",
     )
+    parser.add_argument(
+        "--sample",
+        metavar="ID",
+        help="store the scan, the evaluation and its files with this sample (label or id) "
+        "in the database",
+    )
+    add_db_option(parser)
+    add_operator_option(parser)
     add_json_option(parser)
     parser.set_defaults(handler=run)
 
@@ -79,7 +97,30 @@ def _target(name: str) -> Any:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Evaluate one scan; print the summary (or the JSON object)."""
+    """Evaluate one scan; print the summary (or the JSON object); store it if asked."""
+    if args.sample is None:
+        return _run(args, None)
+    from pmt_lab.records import check_sample
+
+    db, actor = open_db_from_args(args)
+    try:
+        sample_id, label = check_sample(db, args.sample)  # unknown: exit 2 before any work
+        return _run(args, _Storage(db, actor, sample_id, label))
+    finally:
+        db.dispose()
+
+
+@dataclass(frozen=True)
+class _Storage:
+    """Where ``--sample`` stores the result."""
+
+    db: Database
+    actor: Actor
+    sample_id: int
+    label: str
+
+
+def _run(args: argparse.Namespace, storage: _Storage | None) -> int:
     from pmt_lab.evaluation import evaluate
     from pmt_lab.evaluation.maps import write_outputs
 
@@ -98,6 +139,28 @@ def run(args: argparse.Namespace) -> int:
     sys.stderr.write(f"pmt-lab: writing maps to {out}\n")
     files = write_outputs(result, out, stem=Path(args.scan).stem)
     payload = result.as_dict(files)
+    if storage is not None:
+        from pmt_lab.records import store_evaluation
+
+        stored = store_evaluation(
+            storage.db,
+            storage.actor,
+            storage.sample_id,
+            args.target,
+            args.scan,
+            result,
+            files,
+            event=True,
+        )
+        payload.update(
+            sample=storage.label,
+            evaluation_id=stored["evaluation_id"],
+            scan_id=stored["scan_id"],
+        )
+        sys.stderr.write(
+            f"pmt-lab: stored scan {stored['scan_id']} and evaluation "
+            f"{stored['evaluation_id']} with sample {storage.label}\n"
+        )
     if args.json:
         print(json.dumps(payload))
         return 0

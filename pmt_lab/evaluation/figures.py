@@ -125,15 +125,22 @@ def _mesh_panel(ax: Axes, mesh: trimesh.Trimesh, view: str, title: str, size: in
     ax.set_axis_off()
 
 
+def _missing_panel(ax: Axes, title: str, why: str) -> None:
+    ax.text(0.5, 0.5, why, ha="center", va="center", fontsize=9, wrap=True)
+    ax.set_title(title, fontsize=9)
+    ax.set_axis_off()
+
+
 def sample_figure(
     input_mesh: trimesh.Trimesh,
-    origamized_mesh: trimesh.Trimesh,
-    pattern: ArrayLike,
+    origamized_mesh: trimesh.Trimesh | None,
+    pattern: ArrayLike | None,
     result: EvaluationResult,
     title: str = "",
     row: DeviationRow | None = None,
     view: str = "oblique",
     size: int = 420,
+    table1: Sequence[Sequence[str]] | None = None,
 ) -> Figure:
     """One sample in the paper's Figure 3 layout, with its Table 1 row.
 
@@ -144,10 +151,11 @@ def sample_figure(
     ----------
     input_mesh : trimesh.Trimesh
       The target surface, mm.
-    origamized_mesh : trimesh.Trimesh
-      The tessellated (origamized) target, mm.
-    pattern : (h, w) bool or uint8
-      The irradiation bitmap as sent to the printer.
+    origamized_mesh : trimesh.Trimesh or None
+      The tessellated (origamized) target, mm; ``None`` when no design is known (the
+      panel says so).
+    pattern : (h, w) bool or uint8, or None
+      The irradiation bitmap as sent to the printer; ``None`` when no design is known.
     result : EvaluationResult
       The evaluation of the sample's scan.
     title : str
@@ -158,6 +166,9 @@ def sample_figure(
       View of the 3D panels (a name from `maps.VIEWS`).
     size : int
       Pixels per 3D panel.
+    table1 : sequence of sequence of str, optional
+      The sample's Table 1 row as text cells, header first (e.g. one column per step),
+      printed beneath the deviation row.
 
     Returns
     -------
@@ -168,15 +179,23 @@ def sample_figure(
     from matplotlib.colors import Normalize
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(13.0, 4.2 if row is None else 5.0), dpi=150, layout="constrained")
-    grid = fig.add_gridspec(2 if row is not None else 1, 4, height_ratios=[5, 1] if row else [1])
+    tables = [t for t in (row is not None, table1 is not None) if t]
+    height = 4.2 + 0.8 * len(tables)
+    fig = Figure(figsize=(13.0, height), dpi=150, layout="constrained")
+    grid = fig.add_gridspec(1 + len(tables), 4, height_ratios=[5] + [1] * len(tables))
     axes = [fig.add_subplot(grid[0, i]) for i in range(4)]
     _mesh_panel(axes[0], input_mesh, view, "(a) input mesh", size)
-    _mesh_panel(axes[1], origamized_mesh, view, "(b) origamized mesh", size)
-    bitmap = np.asanyarray(pattern)
-    axes[2].imshow(bitmap.astype(np.float64), cmap="gray", interpolation="nearest")
-    axes[2].set_title("(c) irradiation pattern", fontsize=9)
-    axes[2].set_axis_off()
+    if origamized_mesh is None:
+        _missing_panel(axes[1], "(b) origamized mesh", "no design stored")
+    else:
+        _mesh_panel(axes[1], origamized_mesh, view, "(b) origamized mesh", size)
+    if pattern is None:
+        _missing_panel(axes[2], "(c) irradiation pattern", "no design stored")
+    else:
+        bitmap = np.asanyarray(pattern)
+        axes[2].imshow(bitmap.astype(np.float64), cmap="gray", interpolation="nearest")
+        axes[2].set_title("(c) irradiation pattern", fontsize=9)
+        axes[2].set_axis_off()
     scan = result.scan_mesh
     v = np.asarray(scan.vertices, dtype=np.float64)
     t = np.asarray(result.target_mesh.vertices, dtype=np.float64)
@@ -200,11 +219,18 @@ def sample_figure(
         extend="max",
     )
     bar.set_label("deviation (% of diagonal)", fontsize=8)
+    line = 1
     if row is not None:
-        text_ax = fig.add_subplot(grid[1, :])
+        text_ax = fig.add_subplot(grid[line, :])
         text_ax.set_axis_off()
         cells = deviation_table([row], shells=5)
         text_ax.table(cellText=cells[1:], colLabels=cells[0], loc="center", fontsize=8)
+        line += 1
+    if table1 is not None:
+        t1_ax = fig.add_subplot(grid[line, :])
+        t1_ax.set_axis_off()
+        t1 = [list(r) for r in table1]
+        t1_ax.table(cellText=t1[1:], colLabels=t1[0], loc="center", fontsize=8)
     if title:
         fig.suptitle(title, fontsize=11)
     return fig
