@@ -1,4 +1,12 @@
-"""``pmt-lab design T``: inverse design from a target to bitmap, crease pattern and report."""
+"""``pmt-lab design T``: inverse design from a target to bitmap, crease pattern and report.
+
+Shrink ratios (``--ratios``): ``auto`` takes Table 2 of the specimens measured in the
+configured database when it holds enough of them, else the paper's values (a missing
+database file is not created for this); ``calibration`` insists on the database's;
+``paper`` forces the paper's. The ratios used and where they came from go into the
+JSON output and ``design.json``. ``--sample ID`` (or ``--store``) stores the design and
+its files in the sample database.
+"""
 
 from __future__ import annotations
 
@@ -7,11 +15,26 @@ import json
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from pmt_lab.commands.common import add_json_option
+from pmt_lab.commands.common import (
+    add_db_option,
+    add_json_option,
+    add_operator_option,
+    load_from_args,
+    open_db_from_args,
+)
 from pmt_lab.design.materials import PERIMETER_MODES
 from pmt_lab.design.printer import DEFAULT_PRINTER, PRINTERS
 from pmt_lab.design.targets import BUILTIN_TARGETS
+from pmt_lab.errors import BadInputError
+
+if TYPE_CHECKING:
+    from pmt_lab.db import Database
+    from pmt_lab.db.repository import Actor
+    from pmt_lab.design.frames import ShrinkRatios
+
+RATIO_SOURCES = ("auto", "calibration", "paper")
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -44,12 +67,93 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument(
         "--budget-fill", type=float, default=0.98, help="aimed pattern ratio as a fraction of 1/s"
     )
+    parser.add_argument(
+        "--ratios",
+        choices=RATIO_SOURCES,
+        default="auto",
+        help="shrink ratios: auto (the database's calibration when it has one, else the "
+        "paper's), calibration (the database's, or fail), paper (force the paper's values)",
+    )
+    parser.add_argument(
+        "--sample",
+        metavar="ID",
+        help="store the design with its files in the database and attach it to this sample "
+        "(label or id)",
+    )
+    parser.add_argument(
+        "--store", action="store_true", help="store the design in the database (no sample)"
+    )
+    add_db_option(parser)
+    add_operator_option(parser)
     add_json_option(parser)
     parser.set_defaults(handler=run)
 
 
+def _database_exists(args: argparse.Namespace) -> tuple[bool, str]:
+    """Whether the configured database is there to read (a SQLite file is not created)."""
+    from pmt_lab.db.database import redacted
+
+    url = load_from_args(args).settings.database_url()
+    where = redacted(url)
+    if url.get_backend_name() == "sqlite":
+        if url.database in (None, "", ":memory:"):
+            return False, where
+        return Path(url.database).expanduser().exists(), where
+    return True, where
+
+
+def _shrink_ratios(
+    args: argparse.Namespace, db: Database | None, where: str, exists: bool
+) -> ShrinkRatios:
+    from pmt_lab.reports.calibration import MIN_SPECIMENS, calibrated_ratios, paper_ratios
+
+    if args.ratios == "paper":
+        return paper_ratios("forced with --ratios paper")
+    if db is None:
+        if args.ratios == "calibration":
+            raise BadInputError(
+                f"--ratios calibration: there is no database at {where} to calibrate from"
+            )
+        return paper_ratios(f"no database at {where}")
+    with db.read() as session:
+        ratios = calibrated_ratios(session, where)
+    if args.ratios == "calibration" and ratios.source != "calibration":
+        raise BadInputError(
+            f"--ratios calibration: {ratios.note.split(': ', 1)[-1]}; measure at least "
+            f"{MIN_SPECIMENS} specimens through steps 2 and 6 or use --ratios auto|paper"
+        )
+    return ratios
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run one design and write its files."""
+    """Run one design and write its files; store it when asked."""
+    exists, where = _database_exists(args)
+    wants_db = args.sample is not None or args.store or args.ratios == "calibration"
+    if not (wants_db or (exists and args.ratios == "auto")):
+        return _run(args, None, None, None, where, exists)
+    from pmt_lab.records import check_sample
+
+    if args.ratios == "calibration" and not exists and not (args.sample or args.store):
+        raise BadInputError(
+            f"--ratios calibration: there is no database at {where} to calibrate from"
+        )
+    db, actor = open_db_from_args(args)
+    try:
+        # An unknown sample is bad input before any work is done.
+        sample = check_sample(db, args.sample) if args.sample is not None else None
+        return _run(args, db, actor, sample, where, True)
+    finally:
+        db.dispose()
+
+
+def _run(
+    args: argparse.Namespace,
+    db: Database | None,
+    actor: Actor | None,
+    sample: tuple[int, str] | None,
+    where: str,
+    exists: bool,
+) -> int:
     # The solver and exporters load scipy, shapely and trimesh: only when designing.
     from pmt_lab.design.exports import write_all
     from pmt_lab.design.pipeline import DesignParameters, design
@@ -74,6 +178,11 @@ def run(args: argparse.Namespace) -> int:
     if args.remesh is not None:
         target = remesh(target, args.remesh)
     progress(f"target {target.name}: {len(target.faces)} faces, diagonal {target.diagonal:.1f} mm")
+    ratios = _shrink_ratios(args, db, where, exists)
+    progress(
+        f"shrink ratios rod {ratios.rod:.4f}, membrane {ratios.membrane:.4f}, swelling "
+        f"{ratios.swelling:.3f} ({ratios.source}: {ratios.note})"
+    )
     params = DesignParameters(
         perimeter=args.perimeter,
         printer=args.printer,
@@ -86,10 +195,27 @@ def run(args: argparse.Namespace) -> int:
         budget_fill=args.budget_fill,
         truncate=args.truncate,
         twist_deg=args.twist,
+        ratios=ratios,
     )
     result = design(target, params, progress)
     out_dir = Path(args.out) if args.out else Path(f"design-{name}")
     files = write_all(result, out_dir)
+    design_id = None
+    if db is not None and actor is not None and (sample is not None or args.store):
+        from pmt_lab.records import store_design
+
+        design_id = store_design(
+            db,
+            actor,
+            result,
+            files,
+            sample_id=None if sample is None else sample[0],
+            perimeter=params.perimeter,
+        )
+        progress(
+            f"stored design {design_id}"
+            + ("" if sample is None else f" and attached it to sample {sample[1]}")
+        )
     seconds = time.perf_counter() - start
     w, h = result.lcd_size
     summary = {
@@ -105,6 +231,9 @@ def run(args: argparse.Namespace) -> int:
         },
         "files": files,
         "seconds": seconds,
+        "shrink_ratios": ratios.to_dict(),
+        "design_id": design_id,
+        "sample": None if sample is None else sample[1],
     }
     progress(f"wrote {out_dir} in {seconds:.1f} s")
     if args.json:
@@ -116,6 +245,9 @@ def run(args: argparse.Namespace) -> int:
             f"solver    {result.solution.iterations} iterations, developability "
             f"{result.solution.developability_residual:.1e} rad"
         )
+        print(f"ratios    rod {ratios.rod:.4f}, membrane {ratios.membrane:.4f} ({ratios.source})")
         for key, path in files.items():
             print(f"{key:<9} {path if path else '(not written)'}")
+        if design_id is not None:
+            print(f"stored    design {design_id}" + (f", sample {sample[1]}" if sample else ""))
     return 0

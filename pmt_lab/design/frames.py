@@ -52,13 +52,18 @@ class ShrinkRatios:
     swelling
         Swollen / parent length (>= 1).
     source
-        Where the values come from: ``paper`` or a calibration id.
+        Where the values come from: ``paper`` or ``calibration`` (Table 2 of the
+        specimens measured in the sample database, ``pmt_lab.reports.calibration``).
+    note
+        How they were chosen, for the record (specimen counts and the database, or why
+        the paper's values were used).
     """
 
     membrane: float = PAPER_MEMBRANE_SHRINK
     rod: float = PAPER_ROD_SHRINK
     swelling: float = PAPER_SWELLING
     source: str = "paper"
+    note: str = ""
 
     def __post_init__(self) -> None:
         if not 0.0 < self.membrane < self.rod:

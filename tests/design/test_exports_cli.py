@@ -78,6 +78,7 @@ def test_write_all_files(tmp_path: Path) -> None:
         "rod": 0.963,
         "swelling": 1.7,
         "source": "paper",
+        "note": "",
     }
     assert report["solver"]["developability_residual_rad"] < 1e-9
     assert report["pattern_to_target_ratio"] <= report["budget_ratio_limit"]

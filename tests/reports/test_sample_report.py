@@ -84,7 +84,8 @@ def test_unknown_sample_is_bad_input_before_any_work(
 def test_report_sample_page_png_pdf_and_json(
     url: str, scan_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert main(["evaluate", str(scan_file), "dome", "--sample", "S-01", "--db", url]) == 0
+    ev = ["--out", str(tmp_path / "ev")]
+    assert main(["evaluate", str(scan_file), "dome", "--sample", "S-01", "--db", url, *ev]) == 0
     capsys.readouterr()
     out = tmp_path / "page"
     assert main(["report", "sample", "S-01", "--db", url, "--out", str(out), "--json"]) == 0
@@ -120,3 +121,20 @@ def test_report_sample_without_a_scan_is_exit_2(
     assert "no sample 'S-99'" in capsys.readouterr().err
     assert main(["report", "sample", "S-02", "--evaluation", "7", "--db", url]) == 2
     assert "no evaluation 7" in capsys.readouterr().err
+
+
+def test_report_sample_shows_the_stored_design(
+    url: str, scan_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    design = ["design", "dome", "--rings", "2", "--sample", "S-01", "--db", url]
+    assert main([*design, "--out", str(tmp_path / "d")]) == 0
+    ev = ["--out", str(tmp_path / "ev")]
+    assert main(["evaluate", str(scan_file), "dome", "--sample", "S-01", "--db", url, *ev]) == 0
+    capsys.readouterr()
+    out = tmp_path / "page"
+    assert main(["report", "sample", "S-01", "--db", url, "--out", str(out), "--json"]) == 0
+    payload = json.loads(capsys.readouterr().out)
+    assert payload["design"]["target"] == "dome" and payload["design"]["perimeter"] == "none"
+    assert payload["design"]["shrink_ratios"]["source"] == "paper"
+    assert set(payload["design"]["files"]) >= {"png", "fold"}
+    assert Path(payload["files"]["png"]).stat().st_size > 10_000

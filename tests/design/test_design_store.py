@@ -1,0 +1,162 @@
+"""``pmt-lab design --sample/--store`` and shrink ratios from the database's calibration."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+import pytest
+from sqlalchemy import select
+
+from pmt_lab.cli import main
+from pmt_lab.config import load_settings
+from pmt_lab.db import open_database
+from pmt_lab.db.models import Design, Event, Sample
+from pmt_lab.reports.calibration import ratios_from_table2
+from pmt_lab.reports.tables import Summary, Table2
+
+SMALL = ["--rings", "2"]
+
+
+@pytest.fixture
+def url(tmp_path: Path) -> str:
+    url = f"sqlite:///{tmp_path / 'lab.sqlite'}"
+    assert main(["batches", "create", "PF-1", "--db", url]) == 0
+    assert main(["samples", "create", "--batch", "PF-1", "--count", "4", "--db", url]) == 0
+    return url
+
+
+def _calibrate(tmp_path: Path, url: str, rod: float, membrane: float, n: int = 4) -> None:
+    """Measure n coupons through steps 1, 2 and 6 with the given shrinkage ratios."""
+    lines = ["sample,step,region,quantity,value,unit"]
+    for i in range(1, n + 1):
+        label = f"PF-1-{i:02d}"
+        jitter = 0.002 * (i - (n + 1) / 2)
+        for region, ratio in (("irr", rod + jitter), ("non", membrane - jitter)):
+            lines += [
+                f"{label},1,{region},length,20.0,mm",
+                f"{label},2,{region},length,34.0,mm",
+                f"{label},6,{region},length,{34.0 * ratio:.4f},mm",
+            ]
+    path = tmp_path / "coupons.csv"
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    assert main(["measurements", "import", str(path), "--db", url]) == 0
+
+
+def _run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, dict[str, Any], str]:
+    code = main(["design", *args, "--json"])
+    captured = capsys.readouterr()
+    return code, (json.loads(captured.out) if code == 0 else {}), captured.err
+
+
+def test_design_is_stored_and_attached_to_the_sample(
+    url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "d"
+    code, payload, err = _run(
+        ["dome", *SMALL, "--sample", "PF-1-02", "--db", url, "--out", str(out)], capsys
+    )
+    assert code == 0, err
+    for key in ("target", "perimeter", "printer", "pattern_size_mm", "solver", "files"):
+        assert key in payload  # the contract's keys stay
+    assert payload["sample"] == "PF-1-02" and isinstance(payload["design_id"], int)
+    assert payload["shrink_ratios"]["source"] == "paper"  # no coupons measured yet
+    assert "0 specimens" in payload["shrink_ratios"]["note"]
+    db = open_database(load_settings(None, {"database.url": url}).settings)
+    with db.read() as session:
+        design = session.get(Design, payload["design_id"])
+        sample = session.scalars(select(Sample).where(Sample.label == "PF-1-02")).one()
+        assert design is not None and sample.design_id == design.id
+        assert set(design.files) == {"png", "fold", "svg", "job", "report"}
+        for role, path in payload["files"].items():
+            assert db.store.read_bytes(design.files[role]) == Path(path).read_bytes()
+        assert design.target_mesh_hash is not None and design.target_mesh_hash in db.store
+        assert design.shrink_ratios["rod"] == 0.963
+        assert design.parameters["perimeter"] == "none"
+        kinds = session.scalars(select(Event.kind).where(Event.sample_id == sample.id)).all()
+        assert "design.attached" in kinds
+    db.dispose()
+
+
+def test_unknown_sample_is_exit_2_before_designing(
+    url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "d"
+    code, _, err = _run(["dome", *SMALL, "--sample", "X-1", "--db", url, "--out", str(out)], capsys)
+    assert code == 2 and "no sample 'X-1'" in err
+    assert not out.exists()
+
+
+def test_ratios_come_from_the_calibration_and_can_be_forced_to_the_paper(
+    url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _calibrate(tmp_path, url, rod=0.95, membrane=0.66)
+    capsys.readouterr()
+    code, cal, err = _run(["saddle", *SMALL, "--db", url, "--out", str(tmp_path / "c")], capsys)
+    assert code == 0, err
+    ratios = cal["shrink_ratios"]
+    assert ratios["source"] == "calibration"
+    assert ratios["rod"] == pytest.approx(0.95, abs=1e-4)
+    assert ratios["membrane"] == pytest.approx(0.66, abs=1e-4)
+    assert ratios["swelling"] == pytest.approx(1.7, abs=1e-4)
+    assert "n = 4" in ratios["note"] and "lab.sqlite" in ratios["note"]
+    report = json.loads(Path(cal["files"]["report"]).read_text())
+    assert report["shrink_ratios"] == ratios  # recorded with the design
+    assert cal["design_id"] is None  # not stored without --sample / --store
+    code, paper, _ = _run(
+        ["saddle", *SMALL, "--db", url, "--ratios", "paper", "--out", str(tmp_path / "p")], capsys
+    )
+    assert code == 0
+    assert paper["shrink_ratios"]["source"] == "paper"
+    assert "forced" in paper["shrink_ratios"]["note"]
+    assert paper["shrink_ratios"]["rod"] == 0.963
+    # The LCD pattern is drawn at design length / r: a different r gives a different size.
+    assert cal["pattern_size_mm"] != pytest.approx(paper["pattern_size_mm"], rel=1e-6)
+    code, stored, _ = _run(
+        ["saddle", *SMALL, "--db", url, "--store", "--out", str(tmp_path / "s")], capsys
+    )
+    assert code == 0 and isinstance(stored["design_id"], int) and stored["sample"] is None
+
+
+def test_calibration_demanded_but_missing_is_exit_2(
+    url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _calibrate(tmp_path, url, rod=0.95, membrane=0.66, n=2)
+    capsys.readouterr()
+    out = tmp_path / "d"
+    code, _, err = _run(
+        ["dome", *SMALL, "--db", url, "--ratios", "calibration", "--out", str(out)], capsys
+    )
+    assert code == 2 and "2 specimens" in err and "needs 3" in err
+    assert not out.exists()
+    code, auto, _ = _run(["dome", *SMALL, "--db", url, "--out", str(out)], capsys)
+    assert code == 0 and auto["shrink_ratios"]["source"] == "paper"
+    missing = f"sqlite:///{tmp_path / 'none.sqlite'}"
+    code, _, err = _run(["dome", *SMALL, "--db", missing, "--ratios", "calibration"], capsys)
+    assert code == 2 and "no database" in err
+
+
+def test_without_a_database_the_paper_is_used_and_no_file_is_created(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    missing = tmp_path / "none.sqlite"
+    code, payload, _ = _run(
+        ["dome", *SMALL, "--db", f"sqlite:///{missing}", "--out", str(tmp_path / "d")], capsys
+    )
+    assert code == 0
+    assert payload["shrink_ratios"]["source"] == "paper"
+    assert "no database" in payload["shrink_ratios"]["note"]
+    assert payload["design_id"] is None
+    assert not missing.exists()
+
+
+def test_impossible_calibration_is_refused_with_a_hint() -> None:
+    s = Summary
+    t2 = Table2(
+        {"irr": s(1.7, 0.01, 5), "non": s(1.7, 0.01, 5)},
+        {"irr": s(0.6, 0.01, 5), "non": s(0.9, 0.01, 5)},  # membrane shrinks less than rods
+        s(-0.3, 0.01, 5),
+    )
+    with pytest.raises(Exception, match="not usable.*--ratios paper"):
+        ratios_from_table2(t2, "sqlite:///lab.sqlite")
