@@ -182,7 +182,9 @@ def clean_mesh(
     keep = labels == int(np.argmax(counts))
     dropped = int(len(f) - keep.sum())
     f = f[keep]
-    used = np.unique(f)
+    referenced = np.zeros(len(v), dtype=bool)
+    referenced[f.ravel()] = True
+    used = np.flatnonzero(referenced)  # sorted, as np.unique would give, in O(n)
     remap = np.full(len(v), -1, dtype=np.int64)
     remap[used] = np.arange(len(used))
     v = v[used]
@@ -236,8 +238,11 @@ def face_components(
     graph = coo_matrix((np.ones(len(rows), dtype=np.int8), (rows, cols)), shape=(n_vertices,) * 2)
     _, vertex_labels = connected_components(graph, directed=False)
     labels = np.asarray(vertex_labels, dtype=np.int64)[f[:, 0]]
-    _, compact, counts = np.unique(labels, return_inverse=True, return_counts=True)
-    return compact.astype(np.int64), counts.astype(np.int64)
+    # Compact to the components that hold faces, in label order (as np.unique), in O(n).
+    per_label = np.bincount(labels)
+    present = per_label > 0
+    compact = (np.cumsum(present) - 1)[labels]
+    return compact.astype(np.int64), per_label[present].astype(np.int64)
 
 
 def bounding_diagonal(vertices: NDArray[np.float64]) -> float:

@@ -228,8 +228,8 @@ def evaluate(
     if pose is None:
         reg = register(sv, sf, tv, tf, index=index, seed=seed)
     else:
-        given = float(index.query(pose.apply(sv)).distance.mean())
-        reg = Registration(pose, (), -1, 0, given, 0.0)
+        at_pose = index.query(pose.apply(sv))
+        reg = Registration(pose, (), -1, 0, float(at_pose.distance.mean()), 0.0, at_pose)
     lap("register")
     check = None
     if verify:
@@ -238,7 +238,8 @@ def evaluate(
         lap("verify")
 
     moved = reg.pose.apply(sv)
-    found = index.query(moved)
+    # The registration's final score already queried every vertex at this pose.
+    found = reg.closest if reg.closest is not None else index.query(moved)
     deviation = found.distance
     signed = signed_deviation(moved, found, index)
     stats = deviation_stats(deviation, signed, diagonal)

@@ -24,6 +24,7 @@ from __future__ import annotations
 import logging
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
+from itertools import chain
 from typing import Any, Literal
 
 import numpy as np
@@ -153,47 +154,88 @@ def edge_distance_euclidean(
     if faces is None:
         return distance_to_segments(p, a, b)
     face_of = np.asanyarray(faces, dtype=np.int64)
+    return _edge_distance_by_face(v, f, p, face_of, a, b)
+
+
+def _edge_distance_by_face(
+    v: NDArray[np.float64],
+    f: NDArray[np.int64],
+    p: NDArray[np.float64],
+    face_of: NDArray[np.int64],
+    a: NDArray[np.float64],
+    b: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """Exact edge distance of points on known faces, by per-face candidate lists.
+
+    For a face with centroid ``c`` and corner radius ``R`` and a point ``p`` on it,
+    ``d(p, s) >= d(c, s) - R`` for every segment ``s`` and ``e(p) <= e(c) + R``, so the
+    nearest segment to ``p`` is among those with ``d(c, s) <= e(c) + 2R`` (exact
+    point–segment distance from the centroid, a tighter list than a midpoint search).
+    Each point is then compared with its face's list only. The kernel works on one
+    coordinate plane at a time (contiguous (points, candidates) arrays, no (…, 3)
+    temporaries), in chunks split over two threads.
+    """
     used, inverse = np.unique(face_of, return_inverse=True)
     tri = v[f[used]]
     centre = tri.mean(axis=1)
     radius = np.linalg.norm(tri - centre[:, None], axis=2).max(axis=1)
     e_centre = distance_to_segments(centre, a, b)
-    half = float(np.linalg.norm(b - a, axis=1).max()) / 2.0
-    reach = (e_centre + 2.0 * radius) * (1.0 + 1e-9) + half + 1e-9
-    lists = cKDTree((a + b) / 2.0).query_ball_point(centre, reach)
-    counts = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
-    out = np.empty(len(p))
-    # Faces grouped by candidate count, each group padded to one width (-1 = padding).
-    widths = np.array(sorted({8, 16, 32, 64, 128, 256, max(int(counts.max()), 1)}))
-    group = np.searchsorted(widths, counts)
     seg_ab = b - a
     seg_l2 = np.einsum("ij,ij->i", seg_ab, seg_ab)
-    seg_l2 = np.where(seg_l2 > 0.0, seg_l2, 1.0)
-    for g, width in enumerate(widths):
-        faces_in = np.flatnonzero(group == g)
-        if len(faces_in) == 0:
-            continue
-        table = np.full((len(used), int(width)), -1, dtype=np.int64)
-        for i in faces_in:
-            table[i, : counts[i]] = lists[i]
-        pts = np.flatnonzero(np.isin(inverse, faces_in))
-        step = max(1, 1_000_000 // int(width))
-        chunks = [pts[i : i + step] for i in range(0, len(pts), step)]
+    half = float(np.sqrt(seg_l2.max())) / 2.0
+    inv_l2 = np.divide(1.0, seg_l2, out=np.zeros_like(seg_l2), where=seg_l2 > 0.0)
+    limit = (e_centre + 2.0 * radius) * (1.0 + 1e-9) + 1e-9
+    lists = cKDTree((a + b) / 2.0).query_ball_point(centre, limit + half, workers=-1)
+    counts = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
+    flat = np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=int(counts.sum()))
+    owner = np.repeat(np.arange(len(used)), counts)
+    rel = centre[owner] - a[flat]
+    t = np.clip(np.einsum("ij,ij->i", rel, seg_ab[flat]) * inv_l2[flat], 0.0, 1.0)
+    dc = np.linalg.norm(rel - t[:, None] * seg_ab[flat], axis=1)
+    keep = dc <= limit[owner]
+    flat, owner = flat[keep], owner[keep]
+    counts = np.bincount(owner, minlength=len(used))
+    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    # Candidate data laid out slot by slot (one gather per point and plane), plus one
+    # padding slot: a zero-length segment far away (finite, so no inf - inf).
+    far = 1e30
+    slot_a = [np.append(a[flat, i], far) for i in range(3)]
+    slot_ab = [np.append(seg_ab[flat, i], 0.0) for i in range(3)]
+    slot_inv = np.append(inv_l2[flat], 0.0)
+    slot_l2 = np.append(np.where(inv_l2[flat] > 0.0, seg_l2[flat], 0.0), 0.0)
+    pad = len(flat)
 
-        def run(chunk: NDArray[np.int64], table: NDArray[np.int64] = table) -> None:
-            cand = table[inverse[chunk]]
-            valid = cand >= 0
-            safe = np.where(valid, cand, 0)
-            rel = p[chunk][:, None, :] - a[safe]
-            proj = np.einsum("ijk,ijk->ij", rel, seg_ab[safe])
-            l2 = seg_l2[safe]
-            t = np.clip(proj / l2, 0.0, 1.0)
-            d2 = np.einsum("ijk,ijk->ij", rel, rel) - t * (2.0 * proj - t * l2)
-            out[chunk] = np.sqrt(np.maximum(np.where(valid, d2, np.inf).min(axis=1), 0.0))
+    out = np.empty(len(p))
+    # Points sorted by candidate count, so each chunk pads to nearly its own width.
+    width_of = counts[inverse]
+    order = np.argsort(width_of, kind="stable")
+    width_sorted = width_of[order]
+    chunks = []
+    lo = 0
+    while lo < len(order):
+        width = int(width_sorted[min(lo + 4095, len(order) - 1)])
+        hi = min(len(order), lo + max(4096, 500_000 // max(width, 1)))
+        chunks.append((order[lo:hi], int(width_sorted[hi - 1])))
+        lo = hi
 
-        # numpy releases the GIL in the heavy array operations: two threads, two cores.
-        with ThreadPoolExecutor(max_workers=2) as pool:
-            list(pool.map(run, chunks))
+    def run(job: tuple[NDArray[np.int64], int]) -> None:
+        chunk, width = job
+        face = inverse[chunk]
+        cols = np.arange(width)
+        pos = np.where(cols < counts[face][:, None], start[face][:, None] + cols, pad)
+        dot = np.zeros(pos.shape)
+        rr = np.zeros(pos.shape)
+        for i in range(3):
+            r = p[chunk, i][:, None] - slot_a[i][pos]
+            dot += r * slot_ab[i][pos]
+            rr += r * r
+        t = np.clip(dot * slot_inv[pos], 0.0, 1.0)
+        d2 = rr - t * (2.0 * dot - t * slot_l2[pos])
+        out[chunk] = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
+
+    # numpy releases the GIL in the heavy array operations: two threads, two cores.
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        list(pool.map(run, chunks))
     return out
 
 

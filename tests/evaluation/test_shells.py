@@ -107,3 +107,26 @@ def test_empty_shells_in_between_are_kept() -> None:
     assert shells[0].mean_deviation_mm == pytest.approx(2.0)
     assert shells[1].mean_deviation_mm is None and shells[1].mean_deviation_pct is None
     assert shells[3].mean_deviation_pct == pytest.approx(5.0)
+
+
+@pytest.mark.parametrize(
+    "surface",
+    [
+        synthetic.spherical_cap(20.0, 8.0, spacing=1.5),
+        synthetic.asymmetric_patch(30.0, spacing=1.5),
+    ],
+)
+def test_per_face_edge_distance_equals_the_plain_search(surface: object) -> None:
+    """The per-face candidate lists (the fast path) give the exact answer of the plain
+    certified segment search, including points near the outline's medial axis."""
+    import trimesh
+
+    assert isinstance(surface, trimesh.Trimesh)
+    rng = np.random.default_rng(4)
+    faces = rng.integers(0, len(surface.faces), 20_000)
+    w = rng.dirichlet([1.0, 1.0, 1.0], len(faces))
+    tri = np.asarray(surface.vertices)[np.asarray(surface.faces)[faces]]
+    points = np.einsum("nk,nkd->nd", w, tri)
+    fast = edge_distance_euclidean(surface, points, faces)
+    plain = edge_distance_euclidean(surface, points)
+    np.testing.assert_allclose(fast, plain, rtol=0, atol=1e-12)
