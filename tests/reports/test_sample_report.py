@@ -138,3 +138,22 @@ def test_report_sample_shows_the_stored_design(
     assert payload["design"]["shrink_ratios"]["source"] == "paper"
     assert set(payload["design"]["files"]) >= {"png", "fold"}
     assert Path(payload["files"]["png"]).stat().st_size > 10_000
+
+
+def test_report_sample_with_a_lost_stored_scan_is_a_work_failure(
+    url: str, scan_file: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    ev = ["--out", str(tmp_path / "ev"), "--json"]
+    assert main(["evaluate", str(scan_file), "dome", "--sample", "S-01", "--db", url, *ev]) == 0
+    scan_id = json.loads(capsys.readouterr().out)["scan_id"]
+    db = _db(url)
+    with db.read() as session:
+        scan = session.get(Scan, scan_id)
+        assert scan is not None
+        db.store.path(scan.file_sha256).unlink()  # the file store lost the scan
+    db.dispose()
+    out = tmp_path / "page"
+    assert main(["report", "sample", "S-01", "--db", url, "--out", str(out)]) == 1
+    err = capsys.readouterr().err
+    assert f"file {scan.file_sha256} is missing from the store" in err
+    assert not out.exists()
