@@ -22,6 +22,7 @@ from pmt_lab.commands import (
     dryrun_cmd,
     evaluate_cmd,
     measurements,
+    morph_cmd,
     printer,
     report,
     runs,
@@ -39,6 +40,7 @@ Handler = Callable[[argparse.Namespace], int]
 COMMAND_MODULES = (
     dryrun_cmd,
     design_cmd,
+    morph_cmd,
     evaluate_cmd,
     status,
     config_cmd,

@@ -1,0 +1,103 @@
+"""``pmt-lab morph DESIGN_DIR``: predict the dried shape of a design and its deviation."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from pmt_lab.commands.common import add_json_option
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``morph`` command."""
+    parser = subparsers.add_parser(
+        "morph", help="forward model: the 3D shape a design's film takes after drying"
+    )
+    parser.add_argument("design_dir", help="a folder written by `pmt-lab design`")
+    parser.add_argument("--out", metavar="FILE.stl", help="STL path (default: DIR/morph.stl)")
+    parser.add_argument(
+        "--resolution",
+        default="coarse",
+        help="coarse (1.6 mm edges), fine (1.0 mm) or a membrane edge length in mm",
+    )
+    parser.add_argument(
+        "--source",
+        choices=("bitmap", "crease"),
+        default="bitmap",
+        help="rods from the exposure PNG or from the FOLD crease pattern",
+    )
+    add_json_option(parser)
+    parser.set_defaults(handler=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Morph one design and write STL, report and deviation map."""
+    from pmt_lab.errors import BadInputError
+    from pmt_lab.evaluation.maps import write_outputs
+    from pmt_lab.morph import Resolution, morph_design
+
+    start = time.perf_counter()
+
+    def progress(message: str) -> None:
+        sys.stderr.write(f"morph: {message}\n")
+
+    design_dir = Path(args.design_dir)
+    resolution: Resolution
+    try:
+        resolution = float(args.resolution)
+    except ValueError:
+        resolution = args.resolution
+    if isinstance(resolution, str) and resolution not in ("coarse", "fine"):
+        raise BadInputError(f"--resolution: expected coarse, fine or mm, got {args.resolution!r}")
+    result = morph_design(design_dir, resolution=resolution, source=args.source, progress=progress)
+    stl = Path(args.out) if args.out else design_dir / "morph.stl"
+    files: dict[str, Any] = {"stl": str(result.write_stl(stl))}
+    evaluation = result.report.extra.pop("evaluation", None)
+    if evaluation is not None:
+        maps = write_outputs(evaluation, stl.parent, stem=f"{stl.stem}_deviation")
+        files["map"] = maps["png"]
+        files["map_ply"] = maps["ply"]
+        files["evaluation"] = maps["json"]
+    report_path = stl.with_name(f"{stl.stem}.json")
+    files["report"] = str(report_path)
+    rep = result.report
+    summary = {
+        "design": str(design_dir),
+        "mean_deviation_pct": rep.mean_deviation_pct,
+        "max_deviation_pct": rep.max_deviation_pct,
+        "star_flips": rep.star_flips,
+        "stars": rep.stars,
+        "converged": rep.converged,
+        "iterations": rep.iterations,
+        "residual_n": rep.residual,
+        "energy_nmm": rep.energy,
+        "max_rod_strain": rep.max_rod_strain,
+        "membrane_stretch": list(rep.membrane_stretch),
+        "mesh": {"vertices": rep.vertices, "faces": rep.faces, "rod_faces": rep.rod_faces},
+        "resolution": args.resolution,
+        "source": args.source,
+        "files": files,
+        "seconds": time.perf_counter() - start,
+    }
+    report_path.write_text(
+        json.dumps({**summary, "report": rep.as_dict()}, indent=2, default=str), encoding="utf-8"
+    )
+    progress(f"wrote {stl} in {summary['seconds']:.1f} s")
+    if args.json:
+        print(json.dumps(summary))
+    else:
+        mean, mx = rep.mean_deviation_pct, rep.max_deviation_pct
+        if mean is not None and mx is not None:
+            print(f"deviation  mean {mean:.2f} %, max {mx:.2f} % of the target diagonal")
+        print(f"stars      {rep.star_flips} of {rep.stars} flipped")
+        print(
+            f"solver     {rep.iterations} iterations, residual {rep.residual:.2e} N, "
+            f"{'converged' if rep.converged else 'NOT converged'}"
+        )
+        for key, path in files.items():
+            print(f"{key:<10} {path}")
+    return 0

@@ -1,0 +1,416 @@
+"""
+energy.py
+---------
+
+Elastic energy of a shrinking rod/membrane film: stretching and bending, with analytic
+gradients and exact Hessians (units: mm, MPa = N/mm², energies N·mm).
+
+**Stretching.** Each triangle's rest shape is its flat (swollen) shape scaled by its
+material's ratio (``r`` for rods, ``s`` for membrane): rest metric ``ḡ = ratio² D̄ᵀD̄``
+with ``D̄`` the flat edge matrix. Both materials are incompressible neo-Hookean sheets
+in plane stress,
+
+    W = Ā h (μ / 2) (tr(ḡ⁻¹g) + det ḡ / det g − 3),   μ = Y / 3,
+
+with ``g = DᵀD`` the current metric. The energy is a function of the three metric
+entries ``q = (g11, g12, g22)``, which are quadratic in the positions, so the exact
+Hessian is ``Jᵀ(∂²W/∂q²)J + Σ (∂W/∂q_a) ∂²q_a/∂x²`` with constant ``∂²q/∂x²``.
+
+**Bending.** Discrete-shell hinges on interior edges (Grinspun et al. 2003):
+``E = Σ k_e θ_e²`` with ``k_e = c_b D_e 3|e|² / Ā_e``, ``D_e`` the plate stiffness
+``Y h³ / (12 (1 − ν²))`` (harmonic mean of the two faces: the hinge's compliance is the
+two half-faces in series), ``Ā_e`` the two faces' area, rest angle 0 (the film is flat
+when exposed). ``θ = atan2(−|u| det[u, a, b], (u × a)·(b × u))`` with ``u, a, b`` the
+hinge edge and the two wing vertices from the edge's first vertex, polynomial in the
+positions apart from ``|u|``; gradient and Hessian follow from the atan2 rule.
+:data:`BENDING_CALIBRATION` ``c_b`` is calibrated on the cylinder: on the mesher's
+near-equilateral meshes ``Σ 3|e|²/Ā_e θ²`` measures 3.1–3.3 κ² per unit area for a
+cylinder and 4.0 κ² for a sphere (isotropic, mesh-size independent), i.e. it behaves
+like ``3.2 (κ1² + κ2²) − 2.4 κ1κ2`` instead of the plate's ``κ1² + κ2² + 2ν κ1κ2``.
+A single ``c_b`` therefore matches cylindrical bending (folds, rods bending about one
+axis) within 5 % but under-counts doubly curved bending (sphere: −58 % at ν = 0.5).
+A Gaussian-curvature correction is open work (see docs/morph.md).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.int64]
+
+#: Measured Young's moduli (paper Table 3), MPa.
+ROD_MODULUS = 770.0
+MEMBRANE_MODULUS = 0.38
+#: Poisson ratio of the incompressible sheets.
+POISSON = 0.5
+#: Hinge calibration: cylinder plate energy D κ² / 2 over the measured hinge sum 3.2 κ².
+BENDING_CALIBRATION = 0.5 / 3.2
+
+
+def plate_stiffness(modulus: FloatArray | float, thickness: FloatArray | float) -> FloatArray:
+    """Plate bending stiffness ``Y h³ / (12 (1 − ν²))``, N·mm."""
+    return np.asarray(np.asarray(modulus) * np.asarray(thickness) ** 3 / (12 * (1 - POISSON**2)))
+
+
+# --- stretching -------------------------------------------------------------------------
+
+#: d(q)/d(e1, e2) second derivatives (6 x 6 each, constant): q = (e1.e1, e1.e2, e2.e2)
+_I3 = np.eye(3)
+_Z3 = np.zeros((3, 3))
+_K_Q = np.stack(
+    [
+        np.block([[2 * _I3, _Z3], [_Z3, _Z3]]),
+        np.block([[_Z3, _I3], [_I3, _Z3]]),
+        np.block([[_Z3, _Z3], [_Z3, 2 * _I3]]),
+    ]
+)
+#: (e1, e2) = B x for x = (x0, x1, x2)
+_B = np.block([[-_I3, _I3, _Z3], [-_I3, _Z3, _I3]])
+#: second derivative of det g in q
+_D2DET = np.array([[0.0, 0.0, 1.0], [0.0, -2.0, 0.0], [1.0, 0.0, 0.0]])
+
+
+@dataclass(frozen=True)
+class StretchRest:
+    """Rest data of the triangles at one shrinkage.
+
+    Attributes
+    ----------
+    inv_metric : (m, 3) float
+        ``(a11, 2 a12, a22)`` of ``ḡ⁻¹``: ``tr(ḡ⁻¹ g) = inv_metric · q``.
+    det_metric : (m,) float
+        ``det ḡ``, mm⁴.
+    coefficient : (m,) float
+        ``Ā h μ / 2``, N·mm.
+    """
+
+    inv_metric: FloatArray
+    det_metric: FloatArray
+    coefficient: FloatArray
+
+
+def stretch_rest(
+    flat: FloatArray,
+    faces: IntArray,
+    ratio: FloatArray,
+    thickness: FloatArray,
+    modulus: FloatArray,
+) -> StretchRest:
+    """Rest metric and coefficients for triangles scaled by ``ratio``.
+
+    Parameters
+    ----------
+    flat : (n, 2) float
+        Flat (swollen) positions, mm.
+    faces : (m, 3) int
+    ratio, thickness, modulus : (m,) float
+        Linear shrink ratio, rest thickness (mm) and Young's modulus (MPa) per triangle.
+    """
+    p = flat[faces]
+    d1, d2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    g11 = np.einsum("ij,ij->i", d1, d1) * ratio**2
+    g12 = np.einsum("ij,ij->i", d1, d2) * ratio**2
+    g22 = np.einsum("ij,ij->i", d2, d2) * ratio**2
+    det = g11 * g22 - g12**2
+    inv = np.column_stack([g22 / det, -2.0 * g12 / det, g11 / det])
+    area = 0.5 * np.sqrt(det)
+    mu = modulus / 3.0
+    return StretchRest(inv, det, area * thickness * mu / 2.0)
+
+
+def _metric(x: FloatArray, faces: IntArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    p = x[faces]
+    e1, e2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    q = np.column_stack(
+        [
+            np.einsum("ij,ij->i", e1, e1),
+            np.einsum("ij,ij->i", e1, e2),
+            np.einsum("ij,ij->i", e2, e2),
+        ]
+    )
+    return q, e1, e2
+
+
+def stretch_energy(
+    x: FloatArray, faces: IntArray, rest: StretchRest, hessian: bool = True
+) -> tuple[float, FloatArray, FloatArray | None]:
+    """Neo-Hookean stretching energy.
+
+    Parameters
+    ----------
+    x : (n, 3) float
+        Positions, mm.
+    faces : (m, 3) int
+    rest
+        From :func:`stretch_rest`.
+    hessian
+        Also return the per-triangle Hessians.
+
+    Returns
+    -------
+    energy
+        N·mm.
+    grad : (m, 9) float
+        Per-triangle gradient blocks ``(x0, x1, x2)``, N.
+    hess : (m, 9, 9) float or None
+        Per-triangle exact Hessians, N/mm.
+    """
+    q, e1, e2 = _metric(x, faces)
+    c = rest.coefficient
+    det = q[:, 0] * q[:, 2] - q[:, 1] ** 2
+    d = det / rest.det_metric  # det(ḡ⁻¹g)
+    trace = np.einsum("ij,ij->i", rest.inv_metric, q)
+    energy = float(np.sum(c * (trace + 1.0 / d - 3.0)))
+    # dW/dq
+    grad_det = np.column_stack([q[:, 2], -2.0 * q[:, 1], q[:, 0]]) / rest.det_metric[:, None]
+    f_d = -c / d**2
+    w_q = c[:, None] * rest.inv_metric + f_d[:, None] * grad_det
+    # dq/de (m, 3, 6)
+    zero = np.zeros_like(e1)
+    jq = np.stack(
+        [
+            np.concatenate([2 * e1, zero], axis=1),
+            np.concatenate([e2, e1], axis=1),
+            np.concatenate([zero, 2 * e2], axis=1),
+        ],
+        axis=1,
+    )
+    grad_e = (w_q[:, None, :] @ jq)[:, 0, :]
+    grad = grad_e @ _B
+    if not hessian:
+        return energy, grad, None
+    f_dd = 2.0 * c / d**3
+    w_qq = f_dd[:, None, None] * _outer(grad_det, grad_det)
+    w_qq += (f_d / rest.det_metric)[:, None, None] * _D2DET
+    h_e = np.transpose(jq, (0, 2, 1)) @ w_qq @ jq
+    h_e += (w_q @ _K_Q.reshape(3, 36)).reshape(-1, 6, 6)
+    hess = _B.T @ h_e @ _B
+    return energy, grad, hess
+
+
+def principal_stretches(x: FloatArray, faces: IntArray, rest: StretchRest) -> FloatArray:
+    """Principal stretches of each triangle relative to its rest shape, shape (m, 2)."""
+    q, _, _ = _metric(x, faces)
+    det = q[:, 0] * q[:, 2] - q[:, 1] ** 2
+    trace = np.einsum("ij,ij->i", rest.inv_metric, q)
+    d = det / rest.det_metric
+    disc = np.sqrt(np.maximum(0.25 * trace**2 - d, 0.0))
+    lam2 = np.column_stack([0.5 * trace - disc, 0.5 * trace + disc])
+    return np.asarray(np.sqrt(np.maximum(lam2, 0.0)))
+
+
+# --- bending ----------------------------------------------------------------------------
+
+
+def _outer(p: FloatArray, q: FloatArray) -> FloatArray:
+    """Batched outer products (e, i) x (e, j) -> (e, i, j)."""
+    return np.asarray(p[:, :, None] * q[:, None, :])
+
+
+def _skew(v: FloatArray) -> FloatArray:
+    z = np.zeros(len(v))
+    return np.stack(
+        [
+            np.stack([z, -v[:, 2], v[:, 1]], axis=1),
+            np.stack([v[:, 2], z, -v[:, 0]], axis=1),
+            np.stack([-v[:, 1], v[:, 0], z], axis=1),
+        ],
+        axis=1,
+    )
+
+
+#: (u, a, b) = T x for x = (x_i, x_j, x_k, x_l)
+_T = np.block([[-_I3, _I3, _Z3, _Z3], [-_I3, _Z3, _I3, _Z3], [-_I3, _Z3, _Z3, _I3]])
+
+
+def dihedral(x: FloatArray, hinge: IntArray) -> FloatArray:
+    """Signed bend angle of each hinge, radians (0 flat), shape (e,)."""
+    u = x[hinge[:, 1]] - x[hinge[:, 0]]
+    a = x[hinge[:, 2]] - x[hinge[:, 0]]
+    b = x[hinge[:, 3]] - x[hinge[:, 0]]
+    big_x = np.einsum("ij,ij->i", np.cross(u, a), np.cross(b, u))
+    big_y = -np.linalg.norm(u, axis=1) * np.einsum("ij,ij->i", u, np.cross(a, b))
+    return np.asarray(np.arctan2(big_y, big_x))
+
+
+def dihedral_derivatives(
+    x: FloatArray, hinge: IntArray, hessian: bool = True
+) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+    """Bend angle with its gradient and Hessian.
+
+    Returns
+    -------
+    theta : (e,) float
+        Radians.
+    grad : (e, 12) float
+        dθ/d(x_i, x_j, x_k, x_l), 1/mm.
+    hess : (e, 12, 12) float or None
+        Exact second derivatives, 1/mm².
+    """
+    u = x[hinge[:, 1]] - x[hinge[:, 0]]
+    a = x[hinge[:, 2]] - x[hinge[:, 0]]
+    b = x[hinge[:, 3]] - x[hinge[:, 0]]
+    ua = np.einsum("ij,ij->i", u, a)
+    ub = np.einsum("ij,ij->i", u, b)
+    ab = np.einsum("ij,ij->i", a, b)
+    uu = np.einsum("ij,ij->i", u, u)
+    big_x = ub * ua - uu * ab
+    axb = np.cross(a, b)
+    det = np.einsum("ij,ij->i", u, axb)
+    n = np.sqrt(uu)
+    big_y = -n * det
+    theta = np.arctan2(big_y, big_x)
+    # gradients in (u, a, b)
+    gx = np.concatenate(
+        [
+            b * ua[:, None] + a * ub[:, None] - 2 * u * ab[:, None],
+            u * ub[:, None] - b * uu[:, None],
+            u * ua[:, None] - a * uu[:, None],
+        ],
+        axis=1,
+    )
+    gdet = np.concatenate([axb, np.cross(b, u), np.cross(u, a)], axis=1)
+    gn = np.concatenate([u / n[:, None], np.zeros_like(u), np.zeros_like(u)], axis=1)
+    gy = -(det[:, None] * gn + n[:, None] * gdet)
+    rho = big_x**2 + big_y**2
+    g_theta = (big_x[:, None] * gy - big_y[:, None] * gx) / rho[:, None]
+    grad = g_theta @ _T
+    if not hessian:
+        return theta, grad, None
+    e = len(hinge)
+    eye = np.broadcast_to(np.eye(3), (e, 3, 3))
+    hx = np.zeros((e, 9, 9))
+    huu = _outer(b, a) + _outer(a, b) - 2 * ab[:, None, None] * eye
+    hua = _outer(b, u) + ub[:, None, None] * eye - 2 * _outer(u, b)
+    hub = ua[:, None, None] * eye + _outer(a, u) - 2 * _outer(u, a)
+    hab = _outer(u, u) - uu[:, None, None] * eye
+    hx[:, 0:3, 0:3] = huu
+    hx[:, 0:3, 3:6] = hua
+    hx[:, 3:6, 0:3] = np.transpose(hua, (0, 2, 1))
+    hx[:, 0:3, 6:9] = hub
+    hx[:, 6:9, 0:3] = np.transpose(hub, (0, 2, 1))
+    hx[:, 3:6, 6:9] = hab
+    hx[:, 6:9, 3:6] = np.transpose(hab, (0, 2, 1))
+    hd = np.zeros((e, 9, 9))
+    sa, sb, su = _skew(a), _skew(b), _skew(u)
+    hd[:, 0:3, 3:6] = -sb  # d(a x b)/da
+    hd[:, 0:3, 6:9] = sa  # d(a x b)/db
+    hd[:, 3:6, 6:9] = -su  # d(b x u)/db
+    hd[:, 3:6, 0:3] = np.transpose(-sb, (0, 2, 1))
+    hd[:, 6:9, 0:3] = np.transpose(sa, (0, 2, 1))
+    hd[:, 6:9, 3:6] = np.transpose(-su, (0, 2, 1))
+    hn = np.zeros((e, 9, 9))
+    uhat = u / n[:, None]
+    hn[:, 0:3, 0:3] = (eye - _outer(uhat, uhat)) / n[:, None, None]
+    hy = -(det[:, None, None] * hn + _outer(gn, gdet) + _outer(gdet, gn) + n[:, None, None] * hd)
+    num = big_x[:, None] * gy - big_y[:, None] * gx
+    h_theta = (
+        big_x[:, None, None] * hy - big_y[:, None, None] * hx + _outer(gx, gy) - _outer(gy, gx)
+    ) / rho[:, None, None] - _outer(num, 2 * big_x[:, None] * gx + 2 * big_y[:, None] * gy) / (
+        rho**2
+    )[:, None, None]
+    h_theta = 0.5 * (h_theta + np.transpose(h_theta, (0, 2, 1)))
+    hess = _T.T @ h_theta @ _T
+    return theta, grad, hess
+
+
+def hinge_stiffness(
+    flat: FloatArray,
+    faces: IntArray,
+    hinge: IntArray,
+    hinge_faces: IntArray,
+    plate: FloatArray,
+) -> FloatArray:
+    """Hinge stiffness ``k_e = c_b D_e 3|e|² / Ā_e`` from the flat mesh, N·mm.
+
+    ``|e|² / Ā_e`` is taken in the flat state: it does not change under a uniform
+    shrink, and a rod/membrane edge has no single rest scale.
+    """
+    p = flat[faces]
+    d1, d2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    e = flat[hinge[:, 1]] - flat[hinge[:, 0]]
+    length2 = np.einsum("ij,ij->i", e, e)
+    area_e = area[hinge_faces[:, 0]] + area[hinge_faces[:, 1]]
+    da, db = plate[hinge_faces[:, 0]], plate[hinge_faces[:, 1]]
+    d_e = 2.0 * da * db / (da + db)
+    return np.asarray(BENDING_CALIBRATION * d_e * 3.0 * length2 / area_e)
+
+
+def bend_energy(
+    x: FloatArray,
+    hinge: IntArray,
+    stiffness: FloatArray,
+    hessian: bool = True,
+    grad_needed: bool = True,
+) -> tuple[float, FloatArray, FloatArray | None]:
+    """Hinge bending energy ``Σ k θ²`` with per-hinge gradient (e, 12) and Hessian."""
+    if not hessian:
+        theta = dihedral(x, hinge)
+        if grad_needed is False:
+            return float(np.sum(stiffness * theta**2)), np.zeros((0, 12)), None
+    theta, g, h = dihedral_derivatives(x, hinge, hessian)
+    energy = float(np.sum(stiffness * theta**2))
+    grad = (2.0 * stiffness * theta)[:, None] * g
+    if h is None:
+        return energy, grad, None
+    hess = 2.0 * stiffness[:, None, None] * (_outer(g, g) + theta[:, None, None] * h)
+    return energy, grad, hess
+
+
+# --- assembly ---------------------------------------------------------------------------
+
+
+class Assembler:
+    """Scatter per-element blocks into a global gradient and a sparse Hessian.
+
+    The COO -> CSR pattern is computed once; each assembly is one ``bincount``.
+
+    Parameters
+    ----------
+    n_vertices
+        Vertex count (3 DOF each).
+    elements
+        Element vertex lists, e.g. faces (m, 3) and hinges (e, 4).
+    """
+
+    def __init__(self, n_vertices: int, elements: list[IntArray]) -> None:
+        self.n = 3 * n_vertices
+        rows, cols = [], []
+        self.dofs = []
+        for el in elements:
+            dof = (3 * el[:, :, None] + np.arange(3)).reshape(len(el), -1)
+            self.dofs.append(dof)
+            k = dof.shape[1]
+            rows.append(np.repeat(dof, k, axis=1).reshape(-1))
+            cols.append(np.tile(dof, (1, k)).reshape(-1))
+        r = np.concatenate(rows)
+        c = np.concatenate(cols)
+        key = r * self.n + c
+        uniq, self.inverse = np.unique(key, return_inverse=True)
+        self.rows = uniq // self.n
+        self.cols = uniq % self.n
+        self.nnz = len(uniq)
+        # CSR structure (keys are sorted row-major)
+        self.indptr = np.searchsorted(self.rows, np.arange(self.n + 1)).astype(np.int64)
+
+    def gradient(self, blocks: list[FloatArray]) -> FloatArray:
+        """Global gradient (3n,) from per-element blocks."""
+        out = np.zeros(self.n)
+        for dof, g in zip(self.dofs, blocks, strict=True):
+            np.add.at(out, dof.reshape(-1), g.reshape(-1))
+        return out
+
+    def hessian(self, blocks: list[FloatArray]) -> sp.csr_matrix:
+        """Global sparse Hessian (3n, 3n) from per-element blocks."""
+        data = np.bincount(
+            self.inverse,
+            weights=np.concatenate([b.reshape(-1) for b in blocks]),
+            minlength=self.nnz,
+        )
+        return sp.csr_matrix((data, self.cols, self.indptr), shape=(self.n, self.n))

@@ -1,0 +1,40 @@
+"""``pmt-lab morph``: bad input exits 2 with a message naming the problem."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from pmt_lab.cli import main
+
+
+def test_missing_dir_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["morph", str(tmp_path / "nope")]) == 2
+    assert "does not exist" in capsys.readouterr().err
+
+
+def test_not_a_design_dir_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["morph", str(tmp_path)]) == 2
+    assert "design.json is missing" in capsys.readouterr().err
+
+
+def test_corrupt_design_json_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    (tmp_path / "design.json").write_text("{not json", encoding="utf-8")
+    (tmp_path / "design.fold").write_text("{}", encoding="utf-8")
+    assert main(["morph", str(tmp_path)]) == 2
+    assert "corrupt design report" in capsys.readouterr().err
+
+
+def test_corrupt_fold_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    report = {
+        "shrink_ratios": {"rod": 0.963, "membrane": 0.644},
+        "printer": {"pitch": 0.035},
+        "parameters": {"rod_width_mm": 0.25},
+        "target": {"name": "dome"},
+    }
+    (tmp_path / "design.json").write_text(json.dumps(report), encoding="utf-8")
+    (tmp_path / "design.fold").write_text(json.dumps({"vertices_coords": []}), encoding="utf-8")
+    assert main(["morph", str(tmp_path)]) == 2
+    assert "corrupt FOLD" in capsys.readouterr().err

@@ -1,0 +1,244 @@
+"""Patch tests, derivative checks and bending calibration of the forward morph model."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from shapely.geometry import Point, box
+
+from pmt_lab.morph import energy as en
+from pmt_lab.morph.mesh import FilmMesh, bitmap_regions, conforming_mesh, hinges
+from pmt_lab.morph.solver import FilmModel, SolverOptions, newton, solve
+
+Fun = Callable[[Any], tuple[Any, Any]]
+
+
+def _fd_check(fun: Fun, x0: Any, eps: float = 1e-6) -> Any:
+    """Central differences of a (value, gradient) function at x0 (flat array)."""
+    g_fd = np.zeros_like(x0)
+    for i in range(len(x0)):
+        xp, xm = x0.copy(), x0.copy()
+        xp[i] += eps
+        xm[i] -= eps
+        g_fd[i] = (fun(xp)[0] - fun(xm)[0]) / (2 * eps)
+    return g_fd
+
+
+def test_membrane_film_shrinks_flat_by_s() -> None:
+    mesh = conforming_mesh(box(0, 0, 10, 8), None, 1.2)
+    model = FilmModel(mesh)
+    rng = np.random.default_rng(0)
+    x, rep = solve(model, seed_z=0.01 * rng.standard_normal(len(mesh.vertices)))
+    assert rep.converged
+    d_flat = np.linalg.norm(mesh.vertices[:, None] - mesh.vertices[None], axis=2)
+    d_new = np.linalg.norm(x[:, None] - x[None], axis=2)
+    mask = d_flat > 0
+    np.testing.assert_allclose(d_new[mask] / d_flat[mask], 0.644, rtol=1e-4)
+    # flat: every point within a micrometre of the best-fit plane
+    c = x - x.mean(axis=0)
+    normal = np.linalg.svd(c)[2][2]
+    assert np.abs(c @ normal).max() < 1e-3
+
+
+def test_rod_film_shrinks_by_r() -> None:
+    mesh = conforming_mesh(box(0, 0, 6, 6), box(-1, -1, 7, 7), 1.0)
+    assert mesh.rod.all()
+    x, rep = solve(FilmModel(mesh))
+    assert rep.converged
+    d_flat = np.linalg.norm(mesh.vertices[0] - mesh.vertices[1:], axis=1)
+    d_new = np.linalg.norm(x[0] - x[1:], axis=1)
+    np.testing.assert_allclose(d_new / d_flat, 0.963, rtol=1e-5)
+    assert rep.max_rod_strain < 1e-5
+
+
+def test_rod_strip_in_shrinking_membrane_buckles() -> None:
+    w, length = 12.0, 30.0
+    mesh = conforming_mesh(
+        box(0, 0, length, w), box(0, w / 2 - 0.15, length, w / 2 + 0.15), 1.5, 1.2
+    )
+    assert mesh.unrecovered == 0
+    rng = np.random.default_rng(1)
+    seed = 1e-3 * rng.standard_normal(len(mesh.vertices))
+    x, rep = solve(FilmModel(mesh), seed_z=seed, options=SolverOptions(steps=6))
+    assert rep.converged
+    c = x - x.mean(axis=0)
+    normal = np.linalg.svd(c)[2][2]
+    # out of plane by far more than the 1 µm seed, and the rod kept its length
+    assert np.ptp(c @ normal) > 2.0
+    assert rep.max_rod_strain < 0.01
+
+
+def test_converged_shape_does_not_move() -> None:
+    w, length = 8.0, 16.0
+    mesh = conforming_mesh(box(0, 0, length, w), box(0, w / 2 - 0.2, length, w / 2 + 0.2), 1.5)
+    model = FilmModel(mesh)
+    rng = np.random.default_rng(2)
+    x, rep = solve(model, seed_z=0.05 * rng.standard_normal(len(mesh.vertices)))
+    assert rep.converged
+    x2, its, residual, last, _ = newton(model, x, 20, 0.0, 0.0)
+    # 20 more Newton steps move no vertex by more than 0.1 µm
+    assert np.linalg.norm(x2 - x, axis=1).max() < 1e-4
+    assert residual <= rep.residual * 10 + 1e-9
+
+
+def test_mesh_conforms_to_rods() -> None:
+    rods = box(2, 2, 8, 2.4).union(Point(5, 6).buffer(1.0))
+    mesh = conforming_mesh(box(0, 0, 10, 10), rods, 1.0, 0.5)
+    assert mesh.unrecovered == 0
+    tri = mesh.vertices[mesh.faces]
+    # several barycentric samples per triangle: all on the triangle's side
+    import shapely
+
+    for w in ([0.6, 0.2, 0.2], [0.2, 0.6, 0.2], [0.2, 0.2, 0.6], [1 / 3, 1 / 3, 1 / 3]):
+        p = np.einsum("j,mjd->md", np.asarray(w), tri)
+        inside = shapely.contains_xy(rods, p[:, 0], p[:, 1])
+        assert np.array_equal(inside, mesh.rod)
+
+
+def test_bitmap_regions_pixel_geometry() -> None:
+    image = np.zeros((40, 60), dtype=bool)
+    image[10:20, 5:45] = True  # 40 x 10 px block, rows from the top
+    region = bitmap_regions(image, 0.05)
+    x0, y0, x1, y1 = region.bounds
+    assert x1 - x0 == pytest.approx(40 * 0.05, abs=0.051)
+    assert y1 - y0 == pytest.approx(10 * 0.05, abs=0.051)
+    # y up: rows 10-20 from the top of a 40-row image sit at 1.0-1.5 mm from the bottom
+    assert 0.5 * (y0 + y1) == pytest.approx((40 - 15) * 0.05, abs=0.03)
+
+
+def _random_state(seed: int) -> tuple[FilmMesh, Any, Any]:
+    mesh = conforming_mesh(box(0, 0, 4, 3), box(1.5, -1, 2.0, 4), 1.0, 0.8)
+    rng = np.random.default_rng(seed)
+    x = np.column_stack([0.8 * mesh.vertices, np.zeros(len(mesh.vertices))])
+    x += 0.1 * rng.standard_normal(x.shape)
+    return mesh, x, rng
+
+
+def test_energy_gradient_and_hessian_match_finite_differences() -> None:
+    mesh, x, _ = _random_state(3)
+    model = FilmModel(mesh)
+    model.set_shrinkage(0.7)
+    e, g, h = model.derivatives(x)
+    n = len(x)
+
+    def fun(v: Any) -> tuple[Any, Any]:
+        return model.gradient(v.reshape(n, 3))
+
+    g_fd = _fd_check(fun, x.reshape(-1))
+    assert np.abs(g_fd - g).max() <= 1e-6 * np.abs(g).max()
+    # Hessian columns against differences of the analytic gradient
+    rng = np.random.default_rng(4)
+    for i in rng.choice(3 * n, 8, replace=False):
+        xp, xm = x.reshape(-1).copy(), x.reshape(-1).copy()
+        xp[i] += 1e-6
+        xm[i] -= 1e-6
+        col = (fun(xp)[1] - fun(xm)[1]) / 2e-6
+        assert np.abs(col - h[:, i].toarray().ravel()).max() <= 1e-5 * abs(h).max()
+
+
+def test_bending_terms_match_finite_differences() -> None:
+    rng = np.random.default_rng(5)
+    x = rng.standard_normal((4, 3))
+    hinge = np.array([[0, 1, 2, 3]])
+    theta, g, h = en.dihedral_derivatives(x, hinge)
+    assert h is not None
+    assert theta[0] == pytest.approx(en.dihedral(x, hinge)[0])
+
+    def fun(v: Any) -> tuple[Any, Any]:
+        t, gg, _ = en.dihedral_derivatives(v.reshape(4, 3), hinge, hessian=False)
+        return t[0], gg[0]
+
+    g_fd = _fd_check(fun, x.reshape(-1))
+    np.testing.assert_allclose(g_fd, g[0], atol=1e-8)
+    h_fd = np.array(
+        [
+            (
+                fun(x.reshape(-1) + 1e-6 * np.eye(12)[i])[1]
+                - fun(x.reshape(-1) - 1e-6 * np.eye(12)[i])[1]
+            )
+            / 2e-6
+            for i in range(12)
+        ]
+    )
+    np.testing.assert_allclose(h_fd, h[0], atol=1e-7)
+
+
+def _disk_mesh(radius: float, edge: float) -> tuple[FilmMesh, Any, Any, float]:
+    mesh = conforming_mesh(Point(0, 0).buffer(radius, quad_segs=32), None, edge)
+    hinge, hinge_faces = hinges(mesh.faces)
+    plate = np.ones(len(mesh.faces))  # D = 1
+    k = en.hinge_stiffness(mesh.vertices, mesh.faces, hinge, hinge_faces, plate)
+    area = mesh.areas
+    covered = float(np.sum(area[hinge_faces[:, 0]] + area[hinge_faces[:, 1]]) / 3.0)
+    return mesh, hinge, k, covered
+
+
+@pytest.mark.parametrize("radius_of_curvature", [20.0, 40.0])
+@pytest.mark.parametrize("turn_deg", [0.0, 30.0, 90.0])
+def test_bending_matches_plate_theory_on_cylinder(
+    radius_of_curvature: float, turn_deg: float
+) -> None:
+    mesh, hinge, k, covered = _disk_mesh(8.0, 0.6)
+    t = np.radians(turn_deg)
+    p = mesh.vertices @ np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
+    u, v = p[:, 0], p[:, 1]
+    big_r = radius_of_curvature
+    x = np.column_stack([big_r * np.sin(u / big_r), v, big_r * (1 - np.cos(u / big_r))])
+    energy, _, _ = en.bend_energy(x, hinge, k, hessian=False)
+    theory = 0.5 / big_r**2 * covered  # D/2 (2H)^2, K = 0
+    assert energy == pytest.approx(theory, rel=0.10)
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="hinge energy lacks the Gaussian-curvature term: sphere energy is ~58 % low "
+    "with the cylinder calibration (open work, docs/morph.md)",
+)
+@pytest.mark.parametrize("radius_of_curvature", [25.0, 50.0])
+def test_bending_matches_plate_theory_on_sphere(radius_of_curvature: float) -> None:
+    mesh, hinge, k, covered = _disk_mesh(8.0, 0.6)
+    p = mesh.vertices
+    big_r = radius_of_curvature
+    rho = np.linalg.norm(p, axis=1)
+    phi = rho / big_r  # azimuthal-equidistant map onto the sphere
+    scale = np.where(rho > 0, big_r * np.sin(phi) / np.maximum(rho, 1e-12), 1.0)
+    x = np.column_stack([p * scale[:, None], big_r * (1 - np.cos(phi))])
+    energy, _, _ = en.bend_energy(x, hinge, k, hessian=False)
+    nu = en.POISSON
+    theory = 0.5 * (2 + 2 * nu) / big_r**2 * covered  # D/2 [(2H)^2 - 2(1-nu)K]
+    assert energy == pytest.approx(theory, rel=0.10)
+
+
+@settings(max_examples=15, deadline=None)
+@given(
+    angles=st.tuples(*[st.floats(-np.pi, np.pi) for _ in range(3)]),
+    shift=st.tuples(*[st.floats(-50, 50) for _ in range(3)]),
+    seed=st.integers(0, 2**16),
+)
+def test_energy_is_invariant_under_rigid_motion(
+    angles: tuple[float, float, float], shift: tuple[float, float, float], seed: int
+) -> None:
+    mesh, x, _ = _STATE
+    model = _MODEL
+    a, b, c = angles
+    rz = np.array([[np.cos(a), -np.sin(a), 0], [np.sin(a), np.cos(a), 0], [0, 0, 1]])
+    ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
+    rx = np.array([[1, 0, 0], [0, np.cos(c), -np.sin(c)], [0, np.sin(c), np.cos(c)]])
+    rot = rz @ ry @ rx
+    e0, g0 = model.gradient(x)
+    e1, g1 = model.gradient(x @ rot.T + np.asarray(shift))
+    assert e1 == pytest.approx(e0, rel=1e-9, abs=1e-12)
+    # forces rotate with the body
+    np.testing.assert_allclose(
+        g1.reshape(-1, 3), g0.reshape(-1, 3) @ rot.T, atol=1e-8 * np.abs(g0).max() + 1e-12
+    )
+
+
+_STATE = _random_state(6)
+_MODEL = FilmModel(_STATE[0])
+_MODEL.set_shrinkage(1.0)
