@@ -44,6 +44,18 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument(
         "--budget-fill", type=float, default=0.98, help="aimed pattern ratio as a fraction of 1/s"
     )
+    parser.add_argument(
+        "--correct",
+        type=int,
+        default=0,
+        metavar="N",
+        help="closed-loop correction with the forward morph model: N iterations",
+    )
+    parser.add_argument(
+        "--morph-resolution",
+        default="coarse",
+        help="forward-model resolution for --correct: coarse, fine or an edge length in mm",
+    )
     add_json_option(parser)
     parser.set_defaults(handler=run)
 
@@ -88,11 +100,28 @@ def run(args: argparse.Namespace) -> int:
         twist_deg=args.twist,
     )
     result = design(target, params, progress)
+    correction = None
+    if args.correct:
+        from pmt_lab.errors import BadInputError
+        from pmt_lab.morph.correct import correct
+
+        if not 0 < args.correct <= 20:
+            raise BadInputError(f"--correct must be in 1..20, got {args.correct}")
+        from pmt_lab.morph import Resolution, resolution_edges
+
+        resolution: Resolution
+        try:
+            resolution = float(args.morph_resolution)
+        except ValueError:
+            resolution = args.morph_resolution
+        resolution_edges(resolution)  # rejects a bad value before designing further
+        correction = correct(result, args.correct, resolution=resolution, progress=progress)
+        result = correction.design
     out_dir = Path(args.out) if args.out else Path(f"design-{name}")
     files = write_all(result, out_dir)
     seconds = time.perf_counter() - start
     w, h = result.lcd_size
-    summary = {
+    summary: dict[str, object] = {
         "target": target.name,
         "perimeter": params.perimeter,
         "printer": params.printer,
@@ -106,6 +135,12 @@ def run(args: argparse.Namespace) -> int:
         "files": files,
         "seconds": seconds,
     }
+    if correction is not None:
+        summary["correction"] = {
+            "iterations": args.correct,
+            "best_iteration": correction.best_iteration,
+            "deviation_per_iteration": correction.history,
+        }
     progress(f"wrote {out_dir} in {seconds:.1f} s")
     if args.json:
         print(json.dumps(summary))

@@ -201,6 +201,14 @@ def _run(
     return mesh, x, report, time.perf_counter() - start
 
 
+def _clip(rods: MultiPolygon, film: Polygon | MultiPolygon) -> MultiPolygon:
+    import shapely
+
+    clipped = shapely.intersection(rods, film)
+    parts = [g for g in getattr(clipped, "geoms", [clipped]) if isinstance(g, Polygon)]
+    return MultiPolygon([p for p in parts if p.area > 0])
+
+
 def _report(
     mesh: FilmMesh, solved: SolveReport, materials: FilmMaterials, seconds: float
 ) -> MorphReport:
@@ -368,6 +376,9 @@ def morph_design(
         float(swelling if swelling is not None else ratios.get("swelling", PAPER_SWELLING)),
     )
     outline = _polygon(design.outline()).buffer(0)
+    if design.report.get("parameters", {}).get("perimeter") == "full":
+        # the outline ring is centred on the outline: the film reaches its outer edge
+        outline = outline.buffer(0.5 * design.rod_width, join_style="mitre")
     if source == "bitmap":
         if design.bitmap is None:
             raise BadInputError(f"{design.path}: design.png is missing (try source='crease')")
@@ -381,6 +392,8 @@ def morph_design(
     def seed(mesh: FilmMesh) -> NDArray[np.float64]:
         return SEED_FRACTION * designed_heights(mesh.vertices)
 
+    # rods are clipped to the film: round caps at outline corners would graze it
+    rods = _clip(rods, outline)
     mesh, x, solved, seconds = _run(outline, rods, materials, resolution, seed, options, progress)
     report = _report(mesh, solved, materials, seconds)
     flips, stars = star_flips(design, mesh, x)

@@ -41,6 +41,8 @@ BoolArray = NDArray[np.bool_]
 
 #: Constraint-recovery rounds before the mesher gives up.
 MAX_SPLIT_ROUNDS = 12
+#: Constraint vertices closer than this fraction of the rod step are merged.
+MIN_VERTEX_SPACING = 0.12
 #: Lattice points closer than this fraction of the edge length to a boundary are dropped.
 BOUNDARY_CLEARANCE = 0.55
 
@@ -111,6 +113,22 @@ def _resample_ring(ring: FloatArray, step: float) -> FloatArray:
         t = np.arange(n)[:, None] / n
         out.append(p + t * (q - p))
     return np.vstack(out)
+
+
+def _decimate(path: FloatArray, spacing: float) -> FloatArray:
+    """Drop polyline vertices closer than ``spacing`` to the last kept one (ends kept):
+    marching-squares caps and junctions otherwise leave vertices a few µm apart, which
+    make sliver triangles."""
+    if len(path) <= 2:
+        return path
+    keep = [0]
+    for i in range(1, len(path) - 1):
+        if np.linalg.norm(path[i] - path[keep[-1]]) >= spacing:
+            keep.append(i)
+    if len(keep) > 1 and np.linalg.norm(path[-1] - path[keep[-1]]) < spacing:
+        keep.pop()
+    keep.append(len(path) - 1)
+    return np.asarray(path[keep])
 
 
 def _resample_path(path: FloatArray, step: float) -> FloatArray:
@@ -194,6 +212,7 @@ def conforming_mesh(
         if len(coords) < 2:
             continue
         on_rod = rod_lines is not None and bool(rod_lines.contains(piece))
+        coords = _decimate(coords, MIN_VERTEX_SPACING * rod_step)
         path = _resample_path(coords, rod_step if on_rod else edge_length)
         idx = offset + np.arange(len(path))
         segs_list.append(np.column_stack([idx[:-1], idx[1:]]))
@@ -336,26 +355,24 @@ def bitmap_regions(
     r0, c0 = int(rows.min()) - 1, int(cols.min()) - 1
     crop = np.zeros((int(rows.max()) - r0 + 2, int(cols.max()) - c0 + 2), dtype=np.float64)
     crop[rows - r0, cols - c0] = 1.0
-    gen = contourpy.contour_generator(z=crop, line_type="Separate")
-    lines = gen.lines(0.5)
+    # filled marching squares at the half level: outer rings with their holes
+    gen = contourpy.contour_generator(z=crop, fill_type="OuterOffset")
+    filled = gen.filled(0.5, 2.0)
+    points, offsets = filled[0], filled[1]
     height = image.shape[0]
     polys = []
-    for line in lines:
-        xy = np.asarray(line)
-        if len(xy) < 4:
+    for xy_raw, off_raw in zip(points, offsets, strict=True):
+        xy = np.asarray(xy_raw, dtype=np.float64)
+        off = np.asarray(off_raw, dtype=np.int64)
+        x = (xy[:, 0] + c0 + 0.5) * pixel_pitch_mm
+        y = (height - (xy[:, 1] + r0) - 0.5) * pixel_pitch_mm
+        ring_xy = np.column_stack([x, y])
+        rings = [ring_xy[int(i) : int(j)] for i, j in zip(off[:-1], off[1:], strict=True)]
+        rings = [r for r in rings if len(r) >= 4]
+        if not rings:
             continue
-        col = xy[:, 0] + c0
-        row = xy[:, 1] + r0
-        x = (col + 0.5) * pixel_pitch_mm
-        y = (height - row - 0.5) * pixel_pitch_mm
-        poly = Polygon(np.column_stack([x, y]))
-        if poly.area > 0:
-            polys.append(shapely.make_valid(poly))
-    # even-odd nesting: a loop inside another is a hole
-    polys.sort(key=lambda p: -p.area)
-    region: BaseGeometry = Polygon()
-    for p in polys:
-        region = shapely.symmetric_difference(region, p)
+        polys.append(shapely.make_valid(Polygon(rings[0], rings[1:])))
+    region: BaseGeometry = shapely.union_all(polys) if polys else Polygon()
     region = shapely.simplify(region, simplify_px * pixel_pitch_mm, preserve_topology=True)
     region = shapely.set_precision(region, 1e-4)
     return _as_polygonal(shapely.make_valid(region), "rods")

@@ -95,13 +95,16 @@ class SolverOptions:
         Displacement tolerance (largest vertex move of a step), mm.
     gtol
         Gradient tolerance (largest force entry), N.
+    max_move
+        Largest vertex move of one Newton step, in mean edge lengths (trust region).
     """
 
-    steps: int = 8
-    step_iterations: int = 12
+    steps: int = 12
+    step_iterations: int = 15
     max_iterations: int = 200
     xtol: float = 1e-5
-    gtol: float = 1e-6
+    gtol: float = 1e-4
+    max_move: float = 0.3
 
 
 @dataclass
@@ -218,6 +221,7 @@ def newton(
     gtol: float,
     history: list[tuple[int, int, float, float]] | None = None,
     increment: int = 0,
+    max_move: float = np.inf,
 ) -> tuple[FloatArray, int, float, float, bool]:
     """Damped Newton on the exact Hessian from ``x``.
 
@@ -258,6 +262,10 @@ def newton(
                 # an indefinite model would step toward a saddle (e.g. the flat state)
                 lam *= 8.0
                 continue
+            move = np.linalg.norm(d.reshape(n, 3), axis=1).max()
+            if move > max_move:
+                # trust region: a long step folds soft membrane through itself
+                d *= max_move / move
             trial = x + d.reshape(n, 3)
             e_new = model.energy(trial)
             if np.isfinite(e_new) and e_new <= energy:
@@ -321,6 +329,7 @@ def solve(
     flat = model.mesh.vertices
     n = len(flat)
     x = np.column_stack([flat, np.zeros(n) if seed_z is None else np.asarray(seed_z)])
+    edge = model.mesh.edge_length
     history: list[tuple[int, int, float, float]] = []
     total = 0
     residual = last = np.inf
@@ -331,7 +340,9 @@ def solve(
         its_max = opts.max_iterations if final else opts.step_iterations
         gtol = opts.gtol if final else 100 * opts.gtol
         xtol = opts.xtol if final else 100 * opts.xtol
-        x, its, residual, last, converged = newton(model, x, its_max, xtol, gtol, history, k)
+        x, its, residual, last, converged = newton(
+            model, x, its_max, xtol, gtol, history, k, opts.max_move * edge
+        )
         total += its
         if progress:
             progress(f"shrinkage {k}/{opts.steps}: {its} Newton steps, residual {residual:.2e} N")

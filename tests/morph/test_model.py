@@ -242,3 +242,19 @@ def test_energy_is_invariant_under_rigid_motion(
 _STATE = _random_state(6)
 _MODEL = FilmModel(_STATE[0])
 _MODEL.set_shrinkage(1.0)
+
+
+def test_reembed_holds_rods_and_moves_membrane() -> None:
+    from pmt_lab.morph.correct import reembed
+
+    # a strip of four triangles: the long sides are rods, diagonals and ends membrane
+    flat = np.array([[0, 0], [1, 0], [2, 0], [0, 1], [1, 1], [2, 1]], dtype=float)
+    edges = np.array([[0, 1], [1, 2], [3, 4], [4, 5], [0, 3], [1, 4], [2, 5], [0, 4], [1, 5]])
+    rod = np.array([True, True, True, True, False, False, False, False, False])
+    length = np.linalg.norm(flat[edges[:, 0]] - flat[edges[:, 1]], axis=1)
+    rest = np.where(rod, length, length * 0.9)
+    new = reembed(flat, edges, rest, rod)
+    got = np.linalg.norm(new[edges[:, 0]] - new[edges[:, 1]], axis=1)
+    np.testing.assert_allclose(got[rod], length[rod], rtol=1e-3)
+    # the membrane could not all shrink by 10 % with the rods held, but it moved that way
+    assert np.all(got[~rod] < length[~rod])
