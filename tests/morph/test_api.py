@@ -50,7 +50,7 @@ def test_radial_rods_make_a_cone_and_write_stl(tmp_path: Path) -> None:
     normal = np.linalg.svd(c)[2][2]
     assert np.ptp(c @ normal) > 1.0
     path = result.write_stl(tmp_path / "film.stl")
-    mesh = trimesh.load(path, force="mesh")
+    mesh = trimesh.load_mesh(path)
     assert len(mesh.faces) == len(result.faces)
     np.testing.assert_allclose(mesh.bounds, result.trimesh().bounds, atol=1e-4)
 
@@ -71,6 +71,6 @@ def test_bad_inputs() -> None:
     with pytest.raises(BadInputError, match="exposes nothing"):
         morph_bitmap(np.zeros((10, 10), dtype=bool), PITCH)
     with pytest.raises(BadInputError, match="resolution"):
-        resolution_edges("medium")
+        resolution_edges("medium")  # type: ignore[arg-type]
     with pytest.raises(BadInputError, match="membrane_ratio"):
         morph_bitmap(np.ones((10, 10), dtype=bool), PITCH, membrane_ratio=0.01)
