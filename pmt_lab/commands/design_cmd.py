@@ -66,11 +66,24 @@ def run(args: argparse.Namespace) -> int:
     from pmt_lab.design.exports import write_all
     from pmt_lab.design.pipeline import DesignParameters, design
     from pmt_lab.design.targets import builtin_target, load_target, remesh
+    from pmt_lab.errors import BadInputError
+    from pmt_lab.morph import Resolution, resolution_edges
 
     start = time.perf_counter()
 
     def progress(message: str) -> None:
         sys.stderr.write(f"design: {message}\n")
+
+    resolution: Resolution = "coarse"
+    if args.correct:
+        # checked before designing: a typo should not cost a design
+        if not 0 < args.correct <= 20:
+            raise BadInputError(f"--correct must be in 1..20, got {args.correct}")
+        try:
+            resolution = float(args.morph_resolution)
+        except ValueError:
+            resolution = args.morph_resolution
+        resolution_edges(resolution)
 
     if args.target in BUILTIN_TARGETS:
         kwargs: dict[str, float] = {}
@@ -102,19 +115,8 @@ def run(args: argparse.Namespace) -> int:
     result = design(target, params, progress)
     correction = None
     if args.correct:
-        from pmt_lab.errors import BadInputError
         from pmt_lab.morph.correct import correct
 
-        if not 0 < args.correct <= 20:
-            raise BadInputError(f"--correct must be in 1..20, got {args.correct}")
-        from pmt_lab.morph import Resolution, resolution_edges
-
-        resolution: Resolution
-        try:
-            resolution = float(args.morph_resolution)
-        except ValueError:
-            resolution = args.morph_resolution
-        resolution_edges(resolution)  # rejects a bad value before designing further
         correction = correct(result, args.correct, resolution=resolution, progress=progress)
         result = correction.design
     out_dir = Path(args.out) if args.out else Path(f"design-{name}")

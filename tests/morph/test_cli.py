@@ -38,3 +38,19 @@ def test_corrupt_fold_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]
     (tmp_path / "design.fold").write_text(json.dumps({"vertices_coords": []}), encoding="utf-8")
     assert main(["morph", str(tmp_path)]) == 2
     assert "corrupt FOLD" in capsys.readouterr().err
+
+
+def test_design_correct_out_of_range_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    assert main(["design", "dome", "--correct", "99", "--out", str(tmp_path / "d")]) == 2
+    assert "--correct must be in 1..20" in capsys.readouterr().err
+    assert not (tmp_path / "d").exists()
+
+
+def test_design_correct_bad_resolution_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["design", "dome", "--correct", "1", "--morph-resolution", "huge"]
+    assert main([*args, "--out", str(tmp_path / "d")]) == 2
+    assert "resolution" in capsys.readouterr().err
