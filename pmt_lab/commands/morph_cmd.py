@@ -77,7 +77,12 @@ def run(args: argparse.Namespace) -> int:
         "energy_nmm": rep.energy,
         "max_rod_strain": rep.max_rod_strain,
         "membrane_stretch": list(rep.membrane_stretch),
-        "mesh": {"vertices": rep.vertices, "faces": rep.faces, "rod_faces": rep.rod_faces},
+        "mesh": {
+            "vertices": rep.vertices,
+            "faces": rep.faces,
+            "rod_faces": rep.rod_faces,
+            "unrecovered_segments": rep.unrecovered_segments,
+        },
         "resolution": args.resolution,
         "source": args.source,
         "files": files,

@@ -99,6 +99,9 @@ class MorphReport:
         Mean flat edge length, mm (swollen frame).
     rod_ratio, membrane_ratio, thickness_mm
         Parameters used.
+    unrecovered_segments
+        Rod/membrane boundary segments the mesher could not make edges (small angles);
+        their few triangles are labelled by centroid.
     mean_deviation_pct, max_deviation_pct
         Against the target (evaluation metric), None without a target.
     """
@@ -120,6 +123,7 @@ class MorphReport:
     rod_ratio: float
     membrane_ratio: float
     thickness_mm: float
+    unrecovered_segments: int = 0
     mean_deviation_pct: float | None = None
     max_deviation_pct: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
@@ -230,6 +234,7 @@ def _report(
         rod_ratio=materials.rod_ratio,
         membrane_ratio=materials.membrane_ratio,
         thickness_mm=materials.thickness,
+        unrecovered_segments=mesh.unrecovered,
     )
 
 
