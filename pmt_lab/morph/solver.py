@@ -267,7 +267,9 @@ def newton(
                 # trust region: a long step folds soft membrane through itself
                 d *= max_move / move
             trial = x + d.reshape(n, 3)
-            e_new = model.energy(trial)
+            # a trial step may collapse a triangle: its energy is inf and it is rejected
+            with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                e_new = model.energy(trial)
             if np.isfinite(e_new) and e_new <= energy:
                 accepted = True
                 break
