@@ -71,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
         "max_deviation_pct": rep.max_deviation_pct,
         "star_flips": rep.star_flips,
         "stars": rep.stars,
+        "mirror_branch": rep.mirror_branch,
         "converged": rep.converged,
         "iterations": rep.iterations,
         "residual_n": rep.residual,

@@ -99,6 +99,9 @@ class MorphReport:
         Mean flat edge length, mm (swollen frame).
     rod_ratio, membrane_ratio, thickness_mm
         Parameters used.
+    mirror_branch
+        More than half the stars flipped: the film most likely took the mirror image of
+        the designed state (the energy is mirror-symmetric; only the seed picks a side).
     unrecovered_segments
         Rod/membrane boundary segments the mesher could not make edges (small angles);
         their few triangles are labelled by centroid.
@@ -124,6 +127,7 @@ class MorphReport:
     membrane_ratio: float
     thickness_mm: float
     unrecovered_segments: int = 0
+    mirror_branch: bool = False
     mean_deviation_pct: float | None = None
     max_deviation_pct: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
@@ -403,6 +407,7 @@ def morph_design(
     report = _report(mesh, solved, materials, seconds)
     flips, stars = star_flips(design, mesh, x)
     report.star_flips, report.stars = flips, stars
+    report.mirror_branch = stars > 0 and 2 * flips > stars
     result = MorphResult(x - x.mean(axis=0), mesh.faces, mesh.vertices, mesh.rod, report)
     if evaluate:
         target = design_target(design.report)

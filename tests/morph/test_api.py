@@ -74,3 +74,27 @@ def test_bad_inputs() -> None:
         resolution_edges("medium")  # type: ignore[arg-type]
     with pytest.raises(BadInputError, match="membrane_ratio"):
         morph_bitmap(np.ones((10, 10), dtype=bool), PITCH, membrane_ratio=0.01)
+
+
+def test_star_flips_count_the_mirror_image() -> None:
+    """A design's own folded state has no flipped star; its mirror image flips them all."""
+    from pmt_lab.morph import star_flips
+    from pmt_lab.morph.mesh import FilmMesh
+
+    class Star:
+        flat = np.array([[0.0, 0.0], [1, 0], [0, 1], [-1, 0], [0, -1]])
+        folded = np.array([[0.0, 0.0, -0.5], [1, 0, 0], [0, 1, 0], [-1, 0, 0], [0, -1, 0]])
+
+        def stars(self) -> list[tuple[int, list[int]]]:
+            return [(0, [1, 2, 3, 4])]
+
+        def to_bitmap_frame(self, points: np.ndarray) -> np.ndarray:
+            return points
+
+    design = Star()
+    mesh = FilmMesh(
+        Star.flat, np.array([[0, 1, 2], [0, 2, 3], [0, 3, 4], [0, 4, 1]]), np.zeros(4, dtype=bool)
+    )
+    assert star_flips(design, mesh, Star.folded) == (0, 1)
+    mirrored = Star.folded * np.array([1.0, 1.0, -1.0])
+    assert star_flips(design, mesh, mirrored) == (1, 1)
