@@ -83,6 +83,18 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.add_argument(
         "--store", action="store_true", help="store the design in the database (no sample)"
     )
+    parser.add_argument(
+        "--correct",
+        type=int,
+        default=0,
+        metavar="N",
+        help="closed-loop correction with the forward morph model: N iterations",
+    )
+    parser.add_argument(
+        "--morph-resolution",
+        default="coarse",
+        help="forward-model resolution for --correct: coarse, fine or an edge length in mm",
+    )
     add_db_option(parser)
     add_operator_option(parser)
     add_json_option(parser)
@@ -158,11 +170,24 @@ def _run(
     from pmt_lab.design.exports import write_all
     from pmt_lab.design.pipeline import DesignParameters, design
     from pmt_lab.design.targets import builtin_target, load_target, remesh
+    from pmt_lab.errors import BadInputError
+    from pmt_lab.morph import Resolution, resolution_edges
 
     start = time.perf_counter()
 
     def progress(message: str) -> None:
         sys.stderr.write(f"design: {message}\n")
+
+    resolution: Resolution = "coarse"
+    if args.correct:
+        # checked before designing: a typo should not cost a design
+        if not 0 < args.correct <= 20:
+            raise BadInputError(f"--correct must be in 1..20, got {args.correct}")
+        try:
+            resolution = float(args.morph_resolution)
+        except ValueError:
+            resolution = args.morph_resolution
+        resolution_edges(resolution)
 
     if args.target in BUILTIN_TARGETS:
         kwargs: dict[str, float] = {}
@@ -198,6 +223,12 @@ def _run(
         ratios=ratios,
     )
     result = design(target, params, progress)
+    correction = None
+    if args.correct:
+        from pmt_lab.morph.correct import correct
+
+        correction = correct(result, args.correct, resolution=resolution, progress=progress)
+        result = correction.design
     out_dir = Path(args.out) if args.out else Path(f"design-{name}")
     files = write_all(result, out_dir)
     design_id = None
@@ -218,7 +249,7 @@ def _run(
         )
     seconds = time.perf_counter() - start
     w, h = result.lcd_size
-    summary = {
+    summary: dict[str, object] = {
         "target": target.name,
         "perimeter": params.perimeter,
         "printer": params.printer,
@@ -235,6 +266,12 @@ def _run(
         "design_id": design_id,
         "sample": None if sample is None else sample[1],
     }
+    if correction is not None:
+        summary["correction"] = {
+            "iterations": args.correct,
+            "best_iteration": correction.best_iteration,
+            "deviation_per_iteration": correction.history,
+        }
     progress(f"wrote {out_dir} in {seconds:.1f} s")
     if args.json:
         print(json.dumps(summary))
