@@ -197,7 +197,7 @@ def parse_commands(replies: list[SicsReply]) -> dict[str, int]:
     commands: dict[str, int] = {}
     for reply in replies:
         check_status(reply, "I0")
-        if len(reply.fields) != 2 or not reply.fields[0].isdigit():
+        if len(reply.fields) != 2 or not reply.fields[0].isdecimal():
             raise _garbled(reply.raw, "expected a level and a command")
         commands[reply.fields[1]] = int(reply.fields[0])
     return commands

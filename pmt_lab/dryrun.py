@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import asyncio
 import datetime as dt
+import io
 import logging
 import tempfile
 import time
@@ -24,17 +25,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from sqlalchemy import select
+from sqlalchemy.orm import Session
 
 from pmt_lab.clock import VirtualClock
 from pmt_lab.config import Settings
 from pmt_lab.db import Database
-from pmt_lab.db.models import Event, Measurement, Run, Sample
+from pmt_lab.db.models import Evaluation, Event, Measurement, Run, Sample
 from pmt_lab.db.repository import (
     Actor,
     create_batch,
     create_samples,
     find_batch,
     record_event,
+    store_file,
 )
 from pmt_lab.drivers.printer.calibration import calibration_pattern
 from pmt_lab.drivers.printer.profiles import get_profile
@@ -51,6 +54,7 @@ logger = logging.getLogger(__name__)
 DRY_RUN_BATCH = "DRY-RUN"
 DRY_RUN_STATION_SUFFIX = " (dry run)"
 CONFIG_EVENT = "dryrun.configured"
+MORPH_EVENT = "dryrun.film_morphed"
 
 
 @dataclass
@@ -80,6 +84,15 @@ class ScriptedTechnician:
     seed: int
     immersed_at: float | None = None
     exposures: list[Any] = field(default_factory=list)
+    scan_folder: Path | None = None
+    """Where the scanner's exports go; None for runs without a scan."""
+    on_morphed: Callable[[Any], None] | None = None
+    """Told of the dried film's shape (the dry run records it)."""
+    notes: Callable[[str], None] | None = None
+    """Told what the bench is doing during long simulator work (the forward model)."""
+    shape: Any = None
+    """The dried film once it has morphed: anything with ``vertices`` (n, 3) mm and
+    ``faces`` (m, 3) (a :class:`pmt_lab.morph.MorphResult`, or the stored mesh)."""
     _printing: asyncio.Task[Any] | None = None
 
     def __post_init__(self) -> None:
@@ -134,6 +147,47 @@ class ScriptedTechnician:
             self.exposures.append(await self._printing)
             self._printing = None
 
+    def _exposed_panel(self) -> Any:
+        """The panel image the film received: the last exposure's, or (after a restart,
+        when the printer's log is gone) the newest job on the stick read again."""
+        if self.exposures and self.exposures[-1].layers[0].pixels is not None:
+            return self.exposures[-1].layers[0].pixels
+        printer = self._bench().printer_sim
+        assert printer is not None
+        files = sorted(printer.files(), key=lambda n: (printer.folder / n).stat().st_mtime)
+        if not files:
+            raise BadInputError("the film was never exposed: no job on the simulated USB stick")
+        return printer.panel_image(files[-1])
+
+    async def _dried_shape(self) -> Any:
+        from pmt_lab.simulators.film import DriedFilm
+
+        if self.shape is None:
+            profile = self._bench().printer_sim.profile
+            film = DriedFilm(self.coupon, profile)
+            panel = self._exposed_panel()
+            self.shape = await asyncio.to_thread(film.morph, panel, self.notes)
+            if self.on_morphed is not None:
+                await asyncio.to_thread(self.on_morphed, self.shape)
+        return self.shape
+
+    async def place_under_lamp(self, request: Request) -> None:
+        """Take the washed, dried film — now morphed into its 3D shape — to the lamp."""
+        if self.scan_folder is not None:
+            await self._dried_shape()
+
+    async def scan(self, request: Request) -> str:
+        """Scan the cured film's upper side and give the exported STL's path."""
+        from pmt_lab.simulators.film import scan_film
+
+        assert self.scan_folder is not None, "this dry run has no scanner"
+        shape = await self._dried_shape()
+        path = self.scan_folder / f"scan-seed{self.seed}.stl"
+        written, _ = await asyncio.to_thread(
+            scan_film, shape.vertices, shape.faces, path, seed=self.seed
+        )
+        return str(written)
+
     def clear_faults(self, request: Request) -> str:
         """Fix whatever is wrong on the bench (reseat the cable…), then choose retry."""
         bench = self._bench()
@@ -151,6 +205,8 @@ class ScriptedTechnician:
                 "swelling/return/*": self.take_film,
                 "exposure/start": self.press_print,
                 "exposure/end": self.wait_for_dark,
+                "postcure/place": self.place_under_lamp,
+                "scan/file": self.scan,
                 "fault/*": self.clear_faults,
                 "safe_state/*": self.clear_faults,
                 "interrupted/*": "repeat",
@@ -213,6 +269,10 @@ class DryRunResult:
     exposure: dict[str, Any] | None
     table1_row: dict[str, dict[str, float]]
     bitmap: str
+    evaluation: dict[str, Any] | None = None
+    """The ``evaluate`` object of the sample's scan, files in the file store."""
+    morph: dict[str, Any] | None = None
+    """The simulated film's forward-model report (mesh, solver, strains)."""
 
     def as_json(self) -> dict[str, Any]:
         """The CLI contract's object."""
@@ -223,7 +283,8 @@ class DryRunResult:
             "status": self.status,
             "steps": self.steps,
             "measurements": self.measurements,
-            "evaluation": None,
+            "evaluation": self.evaluation,
+            "morph": self.morph,
             "wall_seconds": round(self.wall_seconds, 3),
             "protocol_seconds": round(self.protocol_seconds, 3),
             "exposure": self.exposure,
@@ -264,8 +325,13 @@ async def run_dry(
     listener: Callable[[EngineEvent], None] | None = None,
     params: PMTParameters | None = None,
     on_start: Callable[[Station, ProtocolRun], None] | None = None,
+    notes: Callable[[str], None] | None = None,
 ) -> DryRunResult:
-    """Run (or resume) a dry run to its end and summarise it."""
+    """Run (or resume) a dry run to its end and summarise it.
+
+    ``listener`` receives the engine's events; ``notes`` one-line messages from the
+    simulated bench's long work (the film's forward model).
+    """
     start = time.perf_counter()
     usb = Path(config.usb_folder) if config.usb_folder else None
     settings = _seeded(settings, config.seed)
@@ -275,11 +341,12 @@ async def run_dry(
         clock = VirtualClock(wall_start=dt.datetime.now(dt.UTC))
     else:
         clock = _resumed_clock(db, resume_run)
+    scans = config.target != "calibration-pattern"
     async with simulated_station(settings, clock, usb_folder=usb, bitmap=bitmap) as station:
         if sample_id is not None:
             run = ProtocolRun.create(
                 PMT_PROTOCOL,
-                params or PMTParameters(scan=False),
+                params or PMTParameters(scan=scans),
                 db,
                 actor,
                 sample_id,
@@ -308,13 +375,17 @@ async def run_dry(
                 devices=station,
                 operator=ScriptedOperator(),
             )
+        with db.read() as session:
+            row = session.get(Run, run.run_id)
+            assert row is not None and row.sample_id is not None
+            run_sample = row.sample_id
         technician = ScriptedTechnician(station, config.seed)
-        if config.target != "calibration-pattern":
-            with db.read() as session:
-                row = session.get(Run, run.run_id)
-                assert row is not None and row.sample_id is not None
-                run_sample = row.sample_id
+        if scans:
             station.evaluator = StationEvaluator(db, run_sample, config.target, actor)
+            technician.scan_folder = settings.database.data_dir / "dry-run" / f"run-{run.run_id}"
+            technician.on_morphed = _film_recorder(db, actor, run.run_id, run_sample)
+            technician.notes = notes
+            technician.shape = stored_film(db, run.run_id)
         swelling = run.state.steps.get("swelling")
         if swelling is not None and "immersed_at" in swelling.data:
             technician.immersed_at = float(swelling.data["immersed_at"])
@@ -325,6 +396,54 @@ async def run_dry(
             on_start(station, run)
         status = await run.execute()
     return summarise(db, run.run_id, status, time.perf_counter() - start, what)
+
+
+def _film_recorder(
+    db: Database, actor: Actor, run_id: int, sample_id: int
+) -> Callable[[Any], None]:
+    """Record the simulated film's dried shape (report and STL) with the run.
+
+    A bench run cannot know this shape — only its scan — so it is a dry-run event of its
+    own kind, next to the configuration, and the STL is kept in the file store for
+    comparing the scan with the truth.
+    """
+
+    def record(shape: Any) -> None:
+        from pmt_lab.simulators.film import DRY_RUN_NOTE
+
+        with tempfile.TemporaryDirectory() as tmp:
+            stl = shape.write_stl(Path(tmp) / "dried-film.stl")
+            with db.write() as session:
+                digest = store_file(
+                    session, db.store, stl.read_bytes(), "dryrun-film", "dried-film.stl"
+                )
+                report = shape.report.as_dict()
+                report.pop("extra", None)
+                record_event(
+                    session,
+                    actor,
+                    MORPH_EVENT,
+                    {"report": report, "stl": digest, "note": DRY_RUN_NOTE},
+                    run_id=run_id,
+                    sample_id=sample_id,
+                )
+
+    return record
+
+
+def stored_film(db: Database, run_id: int) -> Any:
+    """The film a resumed run had already morphed (from the file store), else None: the
+    bench keeps its film across a restart of the station's program."""
+    import trimesh
+
+    with db.read() as session:
+        event = session.scalars(
+            select(Event).where(Event.run_id == run_id, Event.kind == MORPH_EVENT)
+        ).first()
+        if event is None:
+            return None
+        data = db.store.read_bytes(str(event.payload["stl"]))
+    return trimesh.load(io.BytesIO(data), file_type="stl", process=False)
 
 
 def _seeded(settings: Settings, seed: int) -> Settings:
@@ -361,6 +480,10 @@ def summarise(db: Database, run_id: int, status: str, wall: float, bitmap: str) 
         ).first()
         protocol_time = float((run.state or {}).get("protocol_time", 0.0))
         sample_id, label = sample.id, sample.label
+        evaluation = _evaluation_of(db, session, run_id)
+        morph_event = session.scalars(
+            select(Event).where(Event.run_id == run_id, Event.kind == MORPH_EVENT)
+        ).first()
     table1: dict[str, dict[str, float]] = {}
     for m in rows:
         if m.quantity == "length" and m.region is not None:
@@ -377,4 +500,32 @@ def summarise(db: Database, run_id: int, status: str, wall: float, bitmap: str) 
         exposure_event.payload if exposure_event else None,
         table1,
         bitmap,
+        evaluation,
+        morph_event.payload if morph_event else None,
     )
+
+
+def _evaluation_of(db: Database, session: Session, run_id: int) -> dict[str, Any] | None:
+    """The ``evaluate`` object of the run's scan, with its files' paths in the file store."""
+    event = session.scalars(
+        select(Event).where(Event.run_id == run_id, Event.kind == "scan.evaluated")
+    ).first()
+    if event is None or event.payload.get("evaluation_id") is None:
+        return None
+    row = session.get(Evaluation, int(event.payload["evaluation_id"]))
+    if row is None:
+        return None
+    return {
+        "evaluation_id": row.id,
+        "scan_id": row.scan_id,
+        "target": row.target,
+        "diagonal_mm": row.diagonal_mm,
+        "mean_deviation_mm": row.mean_deviation_mm,
+        "mean_deviation_pct": row.mean_deviation_pct,
+        "max_deviation_mm": row.max_deviation_mm,
+        "max_deviation_pct": row.max_deviation_pct,
+        "rms_deviation_mm": row.rms_deviation_mm,
+        "pose": row.pose,
+        "shells": (row.shells or {}).get("shells", []),
+        "files": {role: str(db.store.path(digest)) for role, digest in (row.files or {}).items()},
+    }

@@ -50,7 +50,7 @@ def resolve_sample(session: Session, ref: str) -> Sample:
         No sample has this label or id.
     """
     sample = find_sample(session, ref)
-    if sample is None and ref.strip().isdigit():
+    if sample is None and ref.strip().isdecimal():
         sample = session.get(Sample, int(ref))
     if sample is None:
         raise BadInputError(

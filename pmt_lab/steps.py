@@ -51,7 +51,7 @@ def parse_step(text: str) -> DimensionStep:
         Neither a step number 1–6 nor a known name.
     """
     key = _normalise(text)
-    if key.isdigit() and int(key) in STEP_BY_NUMBER:
+    if key.isdecimal() and int(key) in STEP_BY_NUMBER:
         return STEP_BY_NUMBER[int(key)]
     if key in _STEP_BY_NAME:
         return _STEP_BY_NAME[key]

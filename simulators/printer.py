@@ -137,6 +137,17 @@ class PrinterSimulator:
             for exposure, image in images
         ]
 
+    def panel_image(self, filename: str) -> NDArray[np.uint8]:
+        """The first layer of ``filename`` as the panel would show it (resolution_y,
+        resolution_x); what a film exposed from this file received.
+
+        Raises
+        ------
+        PrinterFileError
+            The file is unreadable or one the printer refuses.
+        """
+        return self._read(filename)[1][0][1]
+
     def _read(self, filename: str) -> tuple[str, list[tuple[float, NDArray[np.uint8]]]]:
         """The file's hash and each layer's (exposure time in s, decoded panel image)."""
         path = self.folder / filename

@@ -79,6 +79,10 @@ class ProgressPrinter:
                 detail = f"{float(event.payload.get('protocol_seconds', 0)) / 60:.1f} min"
             sys.stderr.write(f"{self._stamp()} {event.step or 'run'}: {event.kind} {detail}\n")
 
+    def note(self, message: str) -> None:
+        """A line from the simulated bench (the film's forward model)."""
+        sys.stderr.write(f"{self._stamp()}   film: {message}\n")
+
 
 def print_summary(result: DryRunResult) -> None:
     """The human-readable summary."""
@@ -105,6 +109,21 @@ def print_summary(result: DryRunResult) -> None:
             f"  exposure: {e['filename']} sha256 {e['file_sha256'][:12]}…, planned "
             f"{e['planned']:g} s, measured {e['measured']:g} s, pitch {e['pixel_pitch_x']} mm"
         )
+    if result.morph:
+        m = result.morph["report"]
+        print(
+            f"  film (simulated): {m['vertices']} vertices, {m['iterations']} Newton steps in "
+            f"{m['seconds']:.1f} s, max rod strain {100 * m['max_rod_strain']:.2f} %"
+            f"{'' if m['converged'] else ' — NOT converged'}"
+        )
+        print(f"    {result.morph['note']}")
+    if result.evaluation:
+        ev = result.evaluation
+        print(
+            f"  scan vs {ev['target']}: mean deviation {ev['mean_deviation_pct']:.2f} % "
+            f"({ev['mean_deviation_mm']:.2f} mm), max {ev['max_deviation_pct']:.2f} % of the "
+            f"{ev['diagonal_mm']:.1f} mm diagonal"
+        )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -114,7 +133,14 @@ def run(args: argparse.Namespace) -> int:
     config = DryRunConfig(seed=args.seed, target=args.target, perimeter=args.perimeter)
     try:
         result = asyncio.run(
-            run_dry(db, load_from_args(args).settings, actor, config=config, listener=progress)
+            run_dry(
+                db,
+                load_from_args(args).settings,
+                actor,
+                config=config,
+                listener=progress,
+                notes=progress.note,
+            )
         )
     finally:
         db.dispose()

@@ -123,6 +123,7 @@ def run_resume(args: argparse.Namespace) -> int:
         if status in ("completed", "aborted", "scrapped"):
             raise BadInputError(f"run {args.run_id} is {status}; there is nothing to resume")
         config = resume_config(db, args.run_id)
+        progress = ProgressPrinter()
         result = asyncio.run(
             run_dry(
                 db,
@@ -130,7 +131,8 @@ def run_resume(args: argparse.Namespace) -> int:
                 actor,
                 config=config,
                 resume_run=args.run_id,
-                listener=ProgressPrinter(),
+                listener=progress,
+                notes=progress.note,
             )
         )
     finally:

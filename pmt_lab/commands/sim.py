@@ -72,7 +72,7 @@ def _check_listen(url: str, option: str) -> int | None:
         return None
     prefix = "socket://"
     host, _, port = url.removeprefix(prefix).rpartition(":")
-    if not url.startswith(prefix) or host not in ("127.0.0.1", "localhost") or not port.isdigit():
+    if not url.startswith(prefix) or host not in ("127.0.0.1", "localhost") or not port.isdecimal():
         raise BadInputError(
             f"{option} {url!r}: use 'pty' or socket://127.0.0.1:PORT (loopback only)"
         )

@@ -166,3 +166,12 @@ def test_any_text_row_gives_rows_or_a_bad_input_error(fields: list[str]) -> None
         parse_measurements_csv(buffer.getvalue().encode())
     except BadInputError:
         pass
+
+
+@pytest.mark.parametrize("step", ["²", "٣x", "1²", "⑥"])
+def test_digit_like_characters_are_not_step_numbers(step: str) -> None:
+    """Found by the text-row property: ``'²'.isdigit()`` is true but ``int('²')`` fails."""
+    from pmt_lab.steps import parse_step
+
+    with pytest.raises(BadInputError, match="unknown step"):
+        parse_step(step)

@@ -17,7 +17,8 @@ from sqlalchemy import select
 from pmt_lab.cli import main
 from pmt_lab.config import load_settings
 from pmt_lab.db import open_database
-from pmt_lab.db.models import Event, Measurement, Run
+from pmt_lab.db.models import Event, Measurement, Run, Scan
+from pmt_lab.dryrun import stored_film
 
 PMT_LAB = [sys.executable, "-P", "-m", "pmt_lab"]
 STEPS = [
@@ -51,7 +52,25 @@ def test_dry_run_json_contract_and_records(
         "evaluation",
         "wall_seconds",
     } <= out.keys()
-    assert out["status"] == "completed" and out["evaluation"] is None
+    assert out["status"] == "completed"
+    evaluation = out["evaluation"]
+    assert {
+        "diagonal_mm",
+        "mean_deviation_mm",
+        "mean_deviation_pct",
+        "max_deviation_mm",
+        "max_deviation_pct",
+        "rms_deviation_mm",
+        "pose",
+        "shells",
+        "files",
+    } <= evaluation.keys()
+    assert evaluation["target"] == "dome" and evaluation["diagonal_mm"] == pytest.approx(60.0)
+    assert 0.0 < evaluation["mean_deviation_pct"] < evaluation["max_deviation_pct"] < 50.0
+    assert all(Path(path).is_file() for path in evaluation["files"].values())
+    morph = out["morph"]
+    assert morph["report"]["converged"] and morph["report"]["max_rod_strain"] < 0.05
+    assert "mm mesh" in morph["note"]
     assert out["bitmap"].startswith("dome design, none perimeter")
     assert [s["name"] for s in out["steps"]] == STEPS
     by_name = {s["name"]: s for s in out["steps"]}
@@ -68,6 +87,17 @@ def test_dry_run_json_contract_and_records(
         dose = session.scalars(
             select(Measurement.value).where(Measurement.quantity == "dose")
         ).one()
+        kinds = [e.kind for e in session.scalars(select(Event).where(Event.run_id == run.id))]
+        # the film morphed before the post-cure, and was scanned and evaluated after it
+        assert kinds.index("dryrun.film_morphed") < kinds.index("lamp.on")
+        assert kinds.index("lamp.off") < kinds.index("scan.named") < kinds.index("scan.evaluated")
+        scan = session.scalars(select(Scan).where(Scan.sample_id == out["sample_id"])).one()
+        assert db.store.read_bytes(scan.file_sha256)[:80].startswith(b"pmt-lab simulated")
+        film = session.scalars(select(Event).where(Event.kind == "dryrun.film_morphed")).one()
+        assert db.store.read_bytes(film.payload["stl"])
+    # a run resumed between the morph and the scan takes the stored film, not a new one
+    stored = stored_film(db, out["run_id"])
+    assert len(stored.faces) == out["morph"]["report"]["faces"]
     db.dispose()
     assert 5.0 < dose < 6.5  # ~20 mW/cm² (LED droops ~4 % when warm) for 300 s
 
