@@ -28,6 +28,7 @@ from pmt_lab.commands import (
     samples,
     sim,
     status,
+    tui_cmd,
 )
 from pmt_lab.errors import PmtLabError
 
@@ -37,6 +38,7 @@ Handler = Callable[[argparse.Namespace], int]
 
 #: Command modules in the order their commands appear in ``--help``.
 COMMAND_MODULES = (
+    tui_cmd,
     dryrun_cmd,
     design_cmd,
     evaluate_cmd,
@@ -105,8 +107,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     _configure_logging(args.verbose)
     handler: Handler | None = getattr(args, "handler", None)
     if handler is None:
-        # No sub-command: the station's status until the TUI lands.
-        args = parser.parse_args([*arguments, "status"])
+        # No sub-command: the TUI in a terminal; piped or scripted, the station's status.
+        command = "tui" if tui_cmd.interactive() else "status"
+        args = parser.parse_args([*arguments, command])
         handler = args.handler
     try:
         return handler(args)

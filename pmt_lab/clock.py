@@ -80,6 +80,10 @@ class SystemClock:
 class ScaledClock:
     """Wall time sped up by ``speed``: with ``speed=60`` one wall second is one clock minute.
 
+    The speed may change while the clock runs (:meth:`set_speed`, the simulated
+    station's fast-forward switch): time stays continuous, and sleepers already waiting
+    finish at their deadline in clock time, at the new pace.
+
     Parameters
     ----------
     speed
@@ -88,24 +92,43 @@ class ScaledClock:
         The UTC datetime the clock reads at construction (default: now).
     """
 
+    #: Longest wall-time nap of a sleeper (s), so that a speed change takes effect soon.
+    _NAP = 0.25
+
     def __init__(self, speed: float, start: dt.datetime | None = None) -> None:
         if not speed > 0:
             raise ValueError(f"speed = {speed!r}: must be > 0")
         self.speed = speed
         self._origin = time.monotonic()
+        self._base = 0.0
         self._start = start if start is not None else dt.datetime.now(dt.UTC)
+
+    def set_speed(self, speed: float) -> None:
+        """Change the speed from now on, keeping the clock's time continuous."""
+        if not speed > 0:
+            raise ValueError(f"speed = {speed!r}: must be > 0")
+        self._base = self.monotonic()
+        self._origin = time.monotonic()
+        self.speed = speed
 
     def monotonic(self) -> float:
         """Return scaled seconds since construction."""
-        return (time.monotonic() - self._origin) * self.speed
+        return self._base + (time.monotonic() - self._origin) * self.speed
 
     def now(self) -> dt.datetime:
         """Return the start datetime plus the scaled elapsed time."""
         return self._start + dt.timedelta(seconds=self.monotonic())
 
     async def sleep(self, seconds: float) -> None:
-        """Sleep ``seconds / speed`` of wall time."""
-        await asyncio.sleep(max(0.0, seconds) / self.speed)
+        """Sleep until ``seconds`` of clock time have passed (``seconds / speed`` wall s)."""
+        deadline = self.monotonic() + max(0.0, seconds)
+        while True:
+            left = deadline - self.monotonic()
+            if left <= 0:
+                if seconds <= 0:
+                    await asyncio.sleep(0)
+                return
+            await asyncio.sleep(min(left / self.speed, self._NAP))
 
 
 #: Event-loop turns the virtual clock waits, once every user is asleep, before it jumps:
@@ -133,6 +156,10 @@ class VirtualClock:
         times in order); default 2026-01-01T00:00Z, reproducible.
     settle_turns
         Event-loop turns to wait, once everyone waits, before jumping.
+    idle_jumps
+        Whether time jumps when there are no actors at all (a dry run between its
+        steps); ``False`` keeps it still until an actor runs (an app waiting for its
+        technician, whose simulators would otherwise race through virtual time).
     """
 
     def __init__(
@@ -141,8 +168,10 @@ class VirtualClock:
         wall_start: dt.datetime | None = None,
         *,
         settle_turns: int = _SETTLE_TURNS,
+        idle_jumps: bool = True,
     ) -> None:
         self._now = float(start)
+        self._idle_jumps = idle_jumps
         self._settle_turns = settle_turns
         self._wall_start = wall_start or dt.datetime(2026, 1, 1, tzinfo=dt.UTC)
         self._start = float(start)
@@ -221,6 +250,8 @@ class VirtualClock:
             self._asleep.discard(task)
 
     def _everyone_asleep(self) -> bool:
+        if not self._users and not self._idle_jumps:
+            return False
         return bool(self._sleepers) and all(t in self._asleep for t in self._users)
 
     def _maybe_advance(self) -> None:

@@ -1,0 +1,148 @@
+"""``pmt-lab tui`` (and ``pmt-lab`` with no arguments): the bench TUI, composed here.
+
+This is a composition root: it decides whether the station is real (every device has a
+real URL in the config) or simulated (the built-in simulators, clearly labelled, on a
+clock whose speed the technician can switch), and hands the app a
+:class:`~pmt_lab.tui.context.StationContext`. The app itself never imports a simulator.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import logging
+import sys
+from collections.abc import AsyncIterator
+from typing import Any
+
+from pmt_lab.clock import ScaledClock, SystemClock
+from pmt_lab.commands.common import add_db_option, add_operator_option, load_from_args
+from pmt_lab.config import Settings
+from pmt_lab.db import Database, open_database
+from pmt_lab.db.repository import Actor
+from pmt_lab.errors import BadInputError
+from pmt_lab.protocols.operator import Confirmation
+from pmt_lab.protocols.recorder import RunState
+from pmt_lab.station import Station, StationEvaluator, open_real_station, simulated_station
+
+logger = logging.getLogger(__name__)
+
+#: Clock speeds the fast-forward key cycles through on a simulated station.
+SIM_SPEEDS = (1.0, 10.0, 60.0, 600.0, 3600.0)
+SIMULATED_SUFFIX = " (simulated)"
+
+
+def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Add the ``tui`` command."""
+    parser = subparsers.add_parser(
+        "tui", help="the bench TUI (also `pmt-lab` with no arguments, in a terminal)"
+    )
+    add_db_option(parser)
+    add_operator_option(parser)
+    parser.add_argument(
+        "--simulated",
+        action="store_true",
+        help="use the simulated station even if real devices are configured",
+    )
+    parser.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        help="simulated station only: clock seconds per wall second to start with "
+        "(the f key cycles 1, 10, 60, 600, 3600)",
+    )
+    parser.set_defaults(handler=run)
+
+
+def is_simulated(settings: Settings) -> bool:
+    """Whether the config names no real instrument (every device ``sim``)."""
+    return all(s.url == "sim" for s in (settings.balance, settings.lamp, settings.radiometer))
+
+
+class SimulatedHands:
+    """The simulated bench's physical side: what a confirmation does to the simulators.
+
+    Reuses the dry run's scripted technician: confirming "place the film on the
+    balance" puts a swelling film on the simulated pan, "press Print" starts the printer
+    simulator, and so on. The technician still types every measurement.
+    """
+
+    def __init__(self, station: Station, seed: int) -> None:
+        from pmt_lab.dryrun import ScriptedTechnician
+
+        self.technician = ScriptedTechnician(station, seed)
+        self.script = self.technician.operator()
+
+    async def confirmed(self, request: Confirmation) -> None:
+        """Act out the confirmed request on the simulators."""
+        await self.script.confirm(request)
+
+    def resumed(self, state: RunState) -> None:
+        """A resumed run: the film has been in the monomer since its checkpoint."""
+        swelling = state.steps.get("swelling")
+        if swelling is not None and "immersed_at" in swelling.data:
+            self.technician.immersed_at = float(swelling.data["immersed_at"])
+
+
+def build_context(
+    settings: Settings, db: Database, operator: str, *, simulated: bool, speed: float
+) -> Any:
+    """The app's context: a real station from the config, or the simulated one."""
+    from pmt_lab.tui.context import StationContext
+
+    if not speed > 0:
+        raise BadInputError(f"--speed {speed:g}: must be above 0")
+    name = settings.station.name + (SIMULATED_SUFFIX if simulated else "")
+    actor = Actor(operator=operator, station=name)
+
+    def evaluator_for(sample_id: int, target: str) -> StationEvaluator:
+        return StationEvaluator(db, sample_id, target, actor)
+
+    if simulated:
+        clock = ScaledClock(speed)
+
+        def open_sim() -> contextlib.AbstractAsyncContextManager[Station]:
+            return simulated_station(settings, clock)
+
+        seed = settings.balance.sim_seed
+        return StationContext(
+            db,
+            actor,
+            open_sim,
+            simulated=True,
+            hands=lambda station: SimulatedHands(station, seed),
+            evaluator_for=evaluator_for,
+            caliper=lambda station: station.bench.caliper if station.bench else None,
+            speeds=tuple(sorted({speed, *SIM_SPEEDS})),
+        )
+
+    @contextlib.asynccontextmanager
+    async def open_real() -> AsyncIterator[Station]:
+        station = await open_real_station(settings, SystemClock())
+        async with station:
+            yield station
+
+    return StationContext(db, actor, open_real, simulated=False, evaluator_for=evaluator_for)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Open the TUI on the configured station (simulated when none is configured)."""
+    from pmt_lab.tui.app import PmtLabApp
+
+    settings = load_from_args(args).settings
+    db = open_database(settings)
+    operator = getattr(args, "operator", None) or settings.station.operator
+    simulated = bool(getattr(args, "simulated", False)) or is_simulated(settings)
+    context = build_context(
+        settings, db, operator, simulated=simulated, speed=float(getattr(args, "speed", 1.0))
+    )
+    try:
+        PmtLabApp(context).run()
+    finally:
+        db.dispose()
+    return 0
+
+
+def interactive() -> bool:
+    """Whether stdin and stdout are a terminal (the TUI needs one)."""
+    return sys.stdin.isatty() and sys.stdout.isatty()

@@ -1,0 +1,454 @@
+"""The pmt-lab TUI: one app, six screens, the protocol run in a worker.
+
+The app is built with a :class:`~pmt_lab.tui.context.StationContext` (the station passed
+in, real or simulated) and never imports a simulator. It opens the station in a worker
+that keeps it open for the app's lifetime and leaves it safe on exit, offers unfinished
+runs for resume, runs the protocol in an exclusive async worker, and turns the engine's
+events into messages that update the shared :class:`~pmt_lab.tui.model.RunModel`.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import datetime as dt
+import io
+import logging
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+from sqlalchemy import select
+from textual import on, work
+from textual.app import App
+from textual.binding import Binding, BindingType
+from textual.reactive import reactive
+
+from pmt_lab.db.models import Design, Run, Sample
+from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
+from pmt_lab.protocols.operator import Confirmation
+from pmt_lab.protocols.pmt import PMT_PROTOCOL, PROTOCOLS
+from pmt_lab.protocols.recorder import FINISHED
+from pmt_lab.tui.context import StationContext
+from pmt_lab.tui.dialogs import ConfirmDialog, PickDialog, YesNoDialog
+from pmt_lab.tui.messages import EngineUpdate, HazardChanged, ProgressTick, RunFinished
+from pmt_lab.tui.model import RunModel
+from pmt_lab.tui.operator import TuiOperator
+from pmt_lab.tui.screens import (
+    DesignsScreen,
+    MeasurementsScreen,
+    ReportsScreen,
+    RunScreen,
+    SamplesScreen,
+    StationScreen,
+)
+
+if TYPE_CHECKING:
+    from pmt_lab.station import Station
+
+logger = logging.getLogger(__name__)
+
+MODE_KEYS = (
+    ("1", "run", "Run"),
+    ("2", "station", "Station"),
+    ("3", "samples", "Samples"),
+    ("4", "measurements", "Measure"),
+    ("5", "designs", "Designs"),
+    ("6", "reports", "Reports"),
+)
+
+
+def load_bitmap(ctx: StationContext, design_id: int | None) -> tuple[NDArray[np.bool_] | None, str]:
+    """The exposure bitmap (the design's PNG from the file store) and the design's target."""
+    if design_id is None:
+        return None, ""
+    from PIL import Image
+
+    with ctx.db.read() as session:
+        design = session.get(Design, design_id)
+        if design is None or "png" not in design.files:
+            return None, ""
+        sha, target = str(design.files["png"]), design.target
+    data = ctx.db.store.read_bytes(sha)
+    image = Image.open(io.BytesIO(data)).convert("L")
+    return np.asarray(image) > 127, target
+
+
+class PmtLabApp(App[None]):
+    """The bench app.
+
+    Parameters
+    ----------
+    context
+        Database, actor, and how to open the station (built by the composition root).
+    offer_resume
+        Offer unfinished runs of this station for resume once the station is open.
+    """
+
+    TITLE = "pmt-lab"
+    CSS_PATH = "app.tcss"
+    MODES: ClassVar[dict[str, Any]] = {
+        "run": RunScreen,
+        "station": StationScreen,
+        "samples": SamplesScreen,
+        "measurements": MeasurementsScreen,
+        "designs": DesignsScreen,
+        "reports": ReportsScreen,
+    }
+    DEFAULT_MODE = "run"
+    BINDINGS: ClassVar[list[BindingType]] = [
+        *(
+            Binding(key, f"switch_mode('{mode}')", label, show=True)
+            for key, mode, label in MODE_KEYS
+        ),
+        Binding("f5", "pause_run", "Pause/Resume", show=False, priority=True),
+        Binding("f8", "abort_run", "Abort run", show=False, priority=True),
+        Binding("f", "fast_forward", "Speed", show=False),
+        Binding("ctrl+t", "toggle_dark", "Theme", show=False),
+        Binding("q", "quit", "Quit"),
+    ]
+
+    uv: reactive[str] = reactive("")
+    """The hazard banner's text; empty when no UV is on."""
+    run_revision: reactive[int] = reactive(0)
+    """Bumped whenever the run model changed."""
+    station_revision: reactive[int] = reactive(0)
+    """Bumped when the station opened, or a device's state changed."""
+    data_revision: reactive[int] = reactive(0)
+    """Bumped when the app wrote to the database (samples, measurements, designs)."""
+
+    def __init__(self, context: StationContext, *, offer_resume: bool = True) -> None:
+        super().__init__()
+        self.context = context
+        self.offer_resume = offer_resume
+        self.station: Station | None = None
+        self.station_error = ""
+        self.model = RunModel()
+        self.active_run: ProtocolRun | None = None
+        self.operator: TuiOperator | None = None
+        self.device_states: dict[str, tuple[str, str, str]] = {}
+        """device name → (state, identity/detail, last reading)"""
+        self._station_closing = asyncio.Event()
+        self._station_open = asyncio.Event()
+        self._progress_pending = False
+        self._speed_index = 0
+
+    # -- station lifetime -------------------------------------------------------------
+
+    def on_mount(self) -> None:
+        self.theme = self.theme or "textual-dark"
+        self._station_lifetime()
+
+    @work(group="station", exit_on_error=False)
+    async def _station_lifetime(self) -> None:
+        try:
+            async with self.context.open_station() as station:
+                self.station = station
+                for device in station.devices:
+                    self.device_states[device.name] = ("connected", device.detail, "")
+                self._station_open.set()
+                self.station_revision += 1
+                if self.offer_resume:
+                    self.call_later(self._offer_resume)
+                await self._station_closing.wait()
+        except Exception as exc:  # the screen says what failed; the app stays usable
+            logger.exception("could not open the station")
+            self.station_error = f"{type(exc).__name__}: {exc}"
+            self.station_revision += 1
+            self.notify(f"station not open: {exc}", severity="error", timeout=15)
+        finally:
+            self.station = None
+            self._station_open.set()
+
+    async def wait_for_station(self) -> Station | None:
+        """Wait until the station is open (or failed to open); return it."""
+        await self._station_open.wait()
+        return self.station
+
+    async def close_station(self) -> None:
+        """Stop any run (devices safe), close the station and wait for it to be safe."""
+        if self.active_run is not None and self.active_run.status not in FINISHED:
+            self.active_run.abort("the TUI was closed")
+        protocol = [w for w in self.workers if w.group == "protocol"]
+        if protocol:
+            await self.workers.wait_for_complete(protocol)
+        self._station_closing.set()
+        station_workers = [w for w in self.workers if w.group == "station"]
+        if station_workers:
+            await self.workers.wait_for_complete(station_workers)
+
+    async def action_quit(self) -> None:
+        """Quit; an active run is aborted (devices safe) after a confirmation."""
+        if self.active_run is not None and self.active_run.status not in FINISHED:
+            sure = await self.push_screen_wait(
+                YesNoDialog(
+                    "Quit?",
+                    f"Run {self.active_run.run_id} is active. Quitting aborts it and puts every "
+                    "device in its safe state.",
+                    "Abort and quit",
+                )
+            )
+            if not sure:
+                return
+        await self.close_station()
+        self.exit()
+
+    # -- runs ---------------------------------------------------------------------------
+
+    def _unfinished_runs(self) -> list[tuple[int, str]]:
+        with self.context.db.read() as session:
+            rows = session.execute(
+                select(Run, Sample.label)
+                .outerjoin(Sample, Run.sample_id == Sample.id)
+                .where(
+                    Run.station == self.context.actor.station,
+                    Run.status.not_in(sorted(FINISHED)),
+                )
+                .order_by(Run.id)
+            ).all()
+            return [
+                (
+                    run.id,
+                    f"run {run.id}  {label or '-'}  {run.status}  at {run.current_step or 'start'}",
+                )
+                for run, label in rows
+            ]
+
+    @work(group="resume", exit_on_error=False)
+    async def _offer_resume(self) -> None:
+        rows = await asyncio.to_thread(self._unfinished_runs)
+        if not rows or self.active_run is not None:
+            return
+        run_id = await self.push_screen_wait(
+            PickDialog(
+                "Unfinished runs",
+                "These runs of this station did not finish. Resume one (Enter), or Esc to "
+                "leave them for later.",
+                rows,
+            )
+        )
+        if run_id is not None:
+            await self.resume_run(run_id)
+
+    def run_active(self) -> bool:
+        """Whether a run is executing now."""
+        return self.active_run is not None and self.active_run.status not in FINISHED
+
+    def _prepare_station(self, sample_id: int | None) -> Station:
+        station = self.station
+        if station is None:
+            raise RuntimeError(self.station_error or "the station is not open")
+        design_id = None
+        if sample_id is not None:
+            with self.context.db.read() as session:
+                sample = session.get(Sample, sample_id)
+                design_id = sample.design_id if sample is not None else None
+        bitmap, target = load_bitmap(self.context, design_id)
+        station.printer.bitmap = bitmap
+        station.evaluator = None
+        if sample_id is not None and target and self.context.evaluator_for is not None:
+            station.evaluator = self.context.evaluator_for(sample_id, target)  # type: ignore[assignment]
+        return station
+
+    def _sample_label(self, run_id: int) -> str:
+        with self.context.db.read() as session:
+            run = session.get(Run, run_id)
+            sample = session.get(Sample, run.sample_id) if run and run.sample_id else None
+            return sample.label if sample is not None else ""
+
+    async def start_run(self, sample_id: int) -> ProtocolRun | None:
+        """Create a PMT run for ``sample_id`` and execute it in the protocol worker."""
+        if self.run_active():
+            self.notify("a run is already active", severity="warning")
+            return None
+        station = await asyncio.to_thread(self._prepare_station, sample_id)
+        self.operator = TuiOperator(self, self._hands(station))
+        run = ProtocolRun.create(
+            PMT_PROTOCOL,
+            self.context.params,
+            self.context.db,
+            self.context.actor,
+            sample_id,
+            clock=station.clock,
+            devices=station,
+            operator=self.operator,
+        )
+        self._begin(run)
+        return run
+
+    async def resume_run(self, run_id: int) -> ProtocolRun | None:
+        """Open run ``run_id`` where it stopped and execute it."""
+        if self.run_active():
+            self.notify("a run is already active", severity="warning")
+            return None
+        with self.context.db.read() as session:
+            row = session.get(Run, run_id)
+            sample_id = row.sample_id if row is not None else None
+        station = await asyncio.to_thread(self._prepare_station, sample_id)
+        hands = self._hands(station)
+        self.operator = TuiOperator(self, hands)
+        run = ProtocolRun.open(
+            PROTOCOLS,
+            run_id,
+            self.context.db,
+            self.context.actor,
+            clock=station.clock,
+            devices=station,
+            operator=self.operator,
+        )
+        if hands is not None:
+            hands.resumed(run.state)
+        self._begin(run)
+        return run
+
+    def _hands(self, station: Station) -> Any:
+        return self.context.hands(station) if self.context.hands is not None else None
+
+    def _begin(self, run: ProtocolRun) -> None:
+        self.active_run = run
+        self.model = RunModel.of(run, self._sample_label(run.run_id))
+        run.listeners.append(self._listen)
+        self.run_revision += 1
+        self._execute(run)
+
+    @work(group="protocol", exclusive=True, exit_on_error=False)
+    async def _execute(self, run: ProtocolRun) -> None:
+        try:
+            status = await run.execute()
+        except Exception as exc:
+            logger.exception("run %s failed", run.run_id)
+            status = "failed"
+            self.model.message = f"{type(exc).__name__}: {exc}"
+        self.post_message(RunFinished(run.run_id, status, run.state.message))
+
+    def _listen(self, event: EngineEvent) -> None:
+        # Called inside the protocol's task: keep it cheap. Progress ticks coalesce.
+        if event.kind == "progress":
+            self.model.apply(event)
+            if not self._progress_pending:
+                self._progress_pending = True
+                self.post_message(ProgressTick())
+            return
+        self.post_message(EngineUpdate(event))
+
+    def on_progress_tick(self, _: ProgressTick) -> None:
+        self._progress_pending = False
+        self.run_revision += 1
+
+    def on_engine_update(self, message: EngineUpdate) -> None:
+        before = self.model.uv
+        self.model.apply(message.event)
+        if message.event.kind == "pause.requested" and message.event.payload.get("unpausable"):
+            self.notify(
+                f"Pause requested: it takes effect once {message.event.payload['unpausable']} "
+                "has ended",
+                severity="warning",
+            )
+        if self.model.uv != before:
+            self.post_message(HazardChanged(self.model.uv))
+        self.run_revision += 1
+
+    def on_hazard_changed(self, message: HazardChanged) -> None:
+        self.uv = message.text
+
+    @on(RunFinished)
+    async def _finished(self, message: RunFinished) -> None:
+        self.model.status = message.status
+        self.model.message = message.message
+        self.run_revision += 1
+        self.data_revision += 1
+        severity = "information" if message.status == "completed" else "warning"
+        self.notify(f"run {message.run_id} {message.status} {message.message}", severity=severity)
+        if self.model.printer_uv:
+            # The printer cannot be switched off from here: the technician must look.
+            self.uv = "RUN ENDED DURING THE EXPOSURE — the printer may still be exposing"
+            self.push_screen(
+                ConfirmDialog(
+                    Confirmation(
+                        "exposure/dark-after-abort",
+                        "The run ended while the printer was exposing. Stop the print on "
+                        "its touchscreen if it is still running; confirm once the LCD is dark.",
+                    ),
+                    hazard=True,
+                ),
+                callback=self._lcd_dark,
+            )
+
+    def _lcd_dark(self, answer: bool | None) -> None:
+        if answer:
+            self.model.printer_uv = False
+            self.uv = self.model.uv
+
+    def prompt_shown(self, key: str) -> None:
+        """The operator showed a dialog (the Run screen names the pending request)."""
+        self.model.prompt = key
+        self.run_revision += 1
+
+    def pause_or_resume(self) -> None:
+        """Pause the run at its next pause point, or let a paused run go on."""
+        if not self.run_active() or self.active_run is None:
+            return
+        if self.active_run.status == "paused":
+            self.active_run.resume()
+        else:
+            self.active_run.pause()
+
+    def action_pause_run(self) -> None:
+        """F5, from any screen or prompt: pause after the current prompt or tick; resume."""
+        if not self.run_active():
+            self.notify("no active run")
+            return
+        self.pause_or_resume()
+        if self.active_run is not None and self.active_run.status != "paused":
+            self.notify("pause requested: the run pauses at its next pause point")
+
+    @work(group="abort-dialog", exclusive=True, exit_on_error=False)
+    async def action_abort_run(self) -> None:
+        """F8, from any screen or prompt: abort the run after a confirmation."""
+        if not self.run_active():
+            self.notify("no active run")
+            return
+        sure = await self.push_screen_wait(
+            YesNoDialog(
+                "Abort the run?",
+                "The current step is cancelled and every device is put in its safe state. "
+                "An aborted run cannot be resumed.",
+                "Abort the run",
+            )
+        )
+        if sure:
+            self.abort_run()
+
+    def abort_run(self) -> None:
+        """Abort the run: the current step is cancelled, devices go safe."""
+        if self.run_active() and self.active_run is not None:
+            self.active_run.abort("aborted by the operator")
+
+    # -- misc -----------------------------------------------------------------------------
+
+    def action_fast_forward(self) -> None:
+        """Cycle the simulated clock's speed (simulated stations only)."""
+        station = self.station
+        speeds = self.context.speeds
+        clock = station.clock if station is not None else None
+        if not speeds or clock is None or not hasattr(clock, "set_speed"):
+            self.notify("the clock's speed is fixed on this station")
+            return
+        self._speed_index = (self._speed_index + 1) % len(speeds)
+        clock.set_speed(speeds[self._speed_index])
+        self.station_revision += 1
+
+    def speed_label(self) -> str:
+        """``×60`` on a simulated clock that runs faster than the wall."""
+        station = self.station
+        speed = getattr(station.clock, "speed", None) if station is not None else None
+        return f"×{speed:g}" if isinstance(speed, int | float) and speed != 1 else ""
+
+    def action_toggle_dark(self) -> None:
+        """Switch between the dark and light themes."""
+        self.theme = "textual-light" if self.theme == "textual-dark" else "textual-dark"
+
+    def now(self) -> dt.datetime:
+        """The station clock's time (for records the app writes itself)."""
+        station = self.station
+        return station.clock.now() if station is not None else dt.datetime.now(dt.UTC)
+

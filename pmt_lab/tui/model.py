@@ -1,0 +1,132 @@
+"""What the Run screen shows, kept by the app and updated from engine events.
+
+The app owns one :class:`RunModel`; the protocol listener and the app's handlers update
+it, and screens read it when the app says it changed (attributes down).
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import dataclass, field
+
+from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
+
+logger = logging.getLogger(__name__)
+
+#: How each engine event changes a step's state on screen.
+_STEP_STATE = {
+    "step.started": "running",
+    "step.resumed": "running",
+    "step.completed": "done",
+    "step.fault": "fault",
+    "step.interrupted": "interrupted",
+    "step.repeat": "pending",
+}
+
+
+@dataclass
+class Progress:
+    """The newest countdown progress of a timed phase."""
+
+    step: str
+    label: str
+    done: float
+    total: float
+
+
+@dataclass
+class RunModel:
+    """The run on screen: steps and their states, the current step, readings, hazard."""
+
+    run_id: int | None = None
+    sample: str = ""
+    status: str = "no run"
+    message: str = ""
+    steps: list[tuple[str, str, str | None]] = field(default_factory=list)
+    """(name, title, hazard) in protocol order."""
+    states: dict[str, str] = field(default_factory=dict)
+    attempts: dict[str, int] = field(default_factory=dict)
+    current: str | None = None
+    prompt: str = ""
+    progress: Progress | None = None
+    masses: list[float] = field(default_factory=list)
+    """Blot-and-weigh masses of the current weighing series, g."""
+    constancy: str = ""
+    last_reading: str = ""
+    irradiance: float | None = None
+    protocol_time: float = 0.0
+    printer_uv: bool = False
+    lamp_uv: bool = False
+    log: list[str] = field(default_factory=list)
+
+    @classmethod
+    def of(cls, run: ProtocolRun, sample: str) -> RunModel:
+        """The model of ``run`` as it stands (a resumed run shows its finished steps)."""
+        model = cls(run.run_id, sample, run.status, run.state.message)
+        model.steps = [(s.name, s.title or s.name, s.hazard) for s in run.steps]
+        for name, _, _ in model.steps:
+            state = run.state.steps.get(name)
+            model.states[name] = state.status if state is not None else "pending"
+            model.attempts[name] = state.attempts if state is not None else 0
+        model.protocol_time = run.state.protocol_time
+        return model
+
+    @property
+    def uv(self) -> str:
+        """The hazard banner's text, empty when no UV is on."""
+        parts = []
+        if self.printer_uv:
+            parts.append("PRINTER UV ON — the LCD is exposing; do not open the cover")
+        if self.lamp_uv:
+            parts.append("LAMP UV ON — 405 nm flood lamp; keep the shield closed")
+        return "   |   ".join(parts)
+
+    def apply(self, event: EngineEvent) -> None:
+        """Update from one engine event."""
+        self.protocol_time = event.protocol_time
+        kind, step, payload = event.kind, event.step, event.payload
+        if kind in _STEP_STATE and step is not None:
+            self.states[step] = _STEP_STATE[kind]
+            self.current = step
+            if kind == "step.started":
+                self.attempts[step] = int(payload.get("attempt", 1))
+                self.progress = None
+                self.masses = []
+                self.constancy = ""
+            if kind == "step.completed":
+                self.prompt = ""
+                if self.progress is not None and self.progress.step == step:
+                    self.progress = None
+        elif kind == "status":
+            self.status = str(payload.get("status", self.status))
+            self.message = str(payload.get("message", ""))
+        elif kind == "prompt":
+            self.current = step or self.current
+        elif kind == "progress" and step is not None:
+            self.progress = Progress(
+                step, str(payload.get("label", "")), float(payload["done"]), float(payload["total"])
+            )
+        elif kind == "weighing":
+            self.masses.append(float(payload["value"]))
+            self.last_reading = f"{payload['value']:.4f} g (balance, stable)"
+        elif kind == "mass_constancy":
+            self.constancy = f"{payload.get('state', '')}: {payload.get('reason', '')}"
+        elif kind == "irradiance":
+            self.irradiance = float(payload["value"])
+            self.last_reading = f"{self.irradiance:.1f} mW/cm² (radiometer)"
+        elif kind in ("measurement", "reading"):
+            region = f" {payload['region']}" if payload.get("region") else ""
+            self.last_reading = (
+                f"{payload['quantity']}{region}: {payload['value']:g} {payload['unit']}"
+            )
+        elif kind == "step.irreversible" and step == "exposure":
+            self.printer_uv = True
+        elif kind == "operator.confirmed" and payload.get("key") == "exposure/end":
+            self.printer_uv = False
+        elif kind == "lamp.on":
+            self.lamp_uv = True
+        elif kind in ("lamp.off", "devices.safe"):
+            self.lamp_uv = False
+        if kind in ("step.fault", "run.aborted", "run.scrapped", "run.completed", "run.paused"):
+            what = payload.get("error") or payload.get("reason") or ""
+            self.log.append(f"{kind} {step or ''} {what}".strip())

@@ -1,0 +1,296 @@
+"""The Designs screen: stored designs, their parameters and bitmap; new designs.
+
+A new design runs the inverse-design pipeline in a thread worker (the event loop stays
+responsive) and stores the design with its files; it may be attached to a sample.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import io
+import json
+import logging
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+from sqlalchemy import select
+from textual import on, work
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical
+from textual.widgets import DataTable, Static
+
+from pmt_lab.db import Database
+from pmt_lab.db.models import Design
+from pmt_lab.db.repository import Actor, find_sample, record_event, store_file
+from pmt_lab.errors import BadInputError
+from pmt_lab.tui.dialogs import FormDialog
+from pmt_lab.tui.messages import DesignDone
+from pmt_lab.tui.screens.base import PmtScreen
+from pmt_lab.tui.widgets import BitmapPreview
+
+logger = logging.getLogger(__name__)
+
+TARGETS = ("dome", "saddle", "gyroid")
+PERIMETERS = ("none", "partial", "full")
+
+
+@dataclass
+class DesignInfo:
+    """A stored design as the screen shows it."""
+
+    id: int
+    target: str
+    perimeter: str
+    printer: str
+    pattern_mm: tuple[float, float] | None
+    predicted_pct: float | None
+    report: dict[str, Any] = field(default_factory=dict)
+
+
+def read_design(db: Database, design: Design) -> DesignInfo:
+    """The design's row and report (pattern size in mm, solver figures)."""
+    report: dict[str, Any] = {}
+    sha = design.files.get("report")
+    if sha and sha in db.store:
+        report = json.loads(db.store.read_bytes(str(sha)))
+    size = report.get("pattern_size_mm")
+    return DesignInfo(
+        design.id,
+        design.target,
+        str(design.parameters.get("perimeter", "?")),
+        design.printer_profile,
+        (float(size[0]), float(size[1])) if size else None,
+        design.predicted_deviation_pct,
+        report,
+    )
+
+
+def design_pixels(db: Database, design: Design) -> NDArray[np.bool_] | None:
+    """The design's bitmap from its PNG in the file store."""
+    from PIL import Image
+
+    sha = design.files.get("png")
+    if not sha or sha not in db.store:
+        return None
+    return np.asarray(Image.open(io.BytesIO(db.store.read_bytes(str(sha)))).convert("L")) > 127
+
+
+def design_and_store(
+    db: Database,
+    actor: Actor,
+    target_name: str,
+    perimeter: str,
+    printer: str,
+    sample_label: str = "",
+) -> dict[str, Any]:
+    """Design ``target_name``, store it with its files, attach it to a sample if named.
+
+    Runs on a worker thread (seconds of numpy). Returns ``{design_id, pattern_size_mm,
+    seconds, ...}``.
+    """
+    from pmt_lab.design.exports import write_all
+    from pmt_lab.design.pipeline import DesignParameters, design
+    from pmt_lab.design.targets import builtin_target
+
+    if target_name not in TARGETS:
+        raise BadInputError(f"target {target_name!r}: use {', '.join(TARGETS)}")
+    if perimeter not in PERIMETERS:
+        raise BadInputError(f"perimeter {perimeter!r}: use {', '.join(PERIMETERS)}")
+    if sample_label:
+        with db.read() as session:
+            if find_sample(session, sample_label) is None:
+                raise BadInputError(f"no sample {sample_label!r}")
+    target = builtin_target(target_name)
+    params = DesignParameters(perimeter=perimeter, printer=printer)  # type: ignore[arg-type]
+    result = design(target, params)
+    with tempfile.TemporaryDirectory() as tmp:
+        files = write_all(result, Path(tmp))
+        report = json.loads(Path(str(files["report"])).read_text())
+        with db.write() as session:
+            hashes = {
+                role: store_file(
+                    session, db.store, Path(path).read_bytes(), f"design-{role}", Path(path).name
+                )
+                for role, path in files.items()
+                if path
+            }
+            row = Design(
+                target=target.name,
+                parameters=report.get("parameters", {}),
+                shrink_ratios=report.get("shrink_ratios", {}),
+                printer_profile=params.printer,
+                files=hashes,
+                operator=actor.operator,
+                station=actor.station,
+            )
+            session.add(row)
+            session.flush()
+            sample_id = None
+            if sample_label:
+                sample = find_sample(session, sample_label)
+                assert sample is not None
+                sample.design_id = row.id
+                sample_id = sample.id
+            record_event(
+                session,
+                actor,
+                "design.attached" if sample_id else "design.created",
+                {"design_id": row.id, "target": target.name, "perimeter": perimeter},
+                sample_id=sample_id,
+            )
+            design_id = row.id
+    return {
+        "design_id": design_id,
+        "pattern_size_mm": report.get("pattern_size_mm"),
+        "iterations": result.solution.iterations,
+    }
+
+
+class DesignsScreen(PmtScreen):
+    """Designs and their bitmaps."""
+
+    SCREEN_TITLE = "Designs"
+    BINDINGS: ClassVar[list[BindingType]] = [Binding("n", "new_design", "New design")]
+
+    def __init__(self) -> None:
+        super().__init__()
+        self._designs: dict[int, DesignInfo] = {}
+
+    def compose_body(self) -> ComposeResult:
+        with Horizontal(id="designs-layout"):
+            with Vertical(id="designs-left"):
+                yield DataTable(id="designs", cursor_type="row")
+                yield Static("", id="design-detail")
+            yield BitmapPreview(id="bitmap")
+
+    def on_mount(self) -> None:
+        super().on_mount()
+        self.query_one("#designs", DataTable).add_columns(
+            "id", "target", "perimeter", "pattern mm", "pred. dev."
+        )
+        self.watch(self.app, "data_revision", self._reload)
+
+    def _reload(self, _: int = 0) -> None:
+        self._load()
+
+    def _read_all(self) -> list[DesignInfo]:
+        db = self.pmt.context.db
+        with db.read() as session:
+            return [read_design(db, d) for d in session.scalars(select(Design).order_by(Design.id))]
+
+    @work(group="designs-load", exclusive=True, exit_on_error=False)
+    async def _load(self) -> None:
+        designs = await asyncio.to_thread(self._read_all)
+        self._designs = {d.id: d for d in designs}
+        table = self.query_one("#designs", DataTable)
+        table.clear()
+        for d in designs:
+            size = f"{d.pattern_mm[0]:.1f} × {d.pattern_mm[1]:.1f}" if d.pattern_mm else "-"
+            pred = f"{d.predicted_pct:.2f} %" if d.predicted_pct is not None else "-"
+            table.add_row(str(d.id), d.target, d.perimeter, size, pred, key=str(d.id))
+        if designs:
+            self._show(designs[0].id)
+        else:
+            self.query_one("#design-detail", Static).update("no designs yet: press n")
+            self.query_one(BitmapPreview).show(None)
+
+    @on(DataTable.RowHighlighted, "#designs")
+    def _highlighted(self, event: DataTable.RowHighlighted) -> None:
+        if event.row_key.value is not None:
+            self._show(int(event.row_key.value))
+
+    @work(group="designs-show", exclusive=True, exit_on_error=False)
+    async def _show(self, design_id: int) -> None:
+        info = self._designs.get(design_id)
+        if info is None:
+            return
+        db = self.pmt.context.db
+
+        def pixels() -> NDArray[np.bool_] | None:
+            with db.read() as session:
+                row = session.get(Design, design_id)
+                return design_pixels(db, row) if row is not None else None
+
+        solver = info.report.get("solver", {})
+        lines = [f"[b]design {info.id}[/b]: {info.target}, {info.perimeter} perimeter"]
+        lines.append(f"printer {info.printer}")
+        if info.pattern_mm:
+            lines.append(f"pattern {info.pattern_mm[0]:.1f} × {info.pattern_mm[1]:.1f} mm")
+        if solver:
+            lines.append(
+                f"solver {solver.get('iterations')} iterations, developability "
+                f"{float(solver.get('developability_residual_rad', 0.0)):.1e} rad"
+            )
+        params = info.report.get("parameters", {})
+        if params:
+            lines.append(
+                f"rod width {params.get('rod_width_mm')} mm, shrink {params.get('shrink')}"
+            )
+        lines.append(
+            "predicted deviation "
+            + (f"{info.predicted_pct:.2f} %" if info.predicted_pct is not None else "not computed")
+        )
+        self.query_one("#design-detail", Static).update("\n".join(lines))
+        self.query_one(BitmapPreview).show(await asyncio.to_thread(pixels))
+
+    @work(group="designs-dialog", exclusive=True, exit_on_error=False)
+    async def action_new_design(self) -> None:
+        """Ask for target and perimeter, then design in a thread worker."""
+        answers = await self.app.push_screen_wait(
+            FormDialog(
+                "New design",
+                "Design a built-in target for this station's printer; optionally attach it "
+                "to a sample (its label).",
+                [
+                    ("target", "target", "dome", TARGETS),
+                    ("perimeter", "perimeter", "none", PERIMETERS),
+                    ("sample", "sample", "", None),
+                ],
+                lambda a: None,
+            )
+        )
+        if answers is None:
+            return
+        self.notify(f"designing {answers['target']} ({answers['perimeter']} perimeter)…")
+        self.run_design(answers["target"], answers["perimeter"], answers["sample"])
+
+    @work(group="design", exclusive=True, thread=True, exit_on_error=False)
+    def run_design(self, target: str, perimeter: str, sample: str = "") -> None:
+        """Design and store on a worker thread; the result comes back as a message."""
+        ctx = self.pmt.context
+        printer = _printer_profile(self.pmt)
+        try:
+            summary = design_and_store(ctx.db, ctx.actor, target, perimeter, printer, sample)
+        except Exception as exc:
+            logger.exception("design failed")
+            self.post_message(DesignDone(None, {}, f"{type(exc).__name__}: {exc}"))
+            return
+        self.post_message(DesignDone(int(summary["design_id"]), summary))
+
+    @on(DesignDone)
+    def _done(self, message: DesignDone) -> None:
+        if message.error:
+            self.notify(f"design failed: {message.error}", severity="error")
+            return
+        size = message.summary.get("pattern_size_mm") or [0.0, 0.0]
+        self.notify(
+            f"design {message.design_id} stored: pattern {size[0]:.1f} × {size[1]:.1f} mm"
+        )
+        self.pmt.data_revision += 1
+
+
+def _printer_profile(app: Any) -> str:
+    station = app.station
+    if station is not None:
+        return str(station.printer.profile.key)
+    from pmt_lab.design.pipeline import DesignParameters
+
+    return str(DesignParameters().printer)
+
+
+

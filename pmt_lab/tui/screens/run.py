@@ -1,0 +1,170 @@
+"""The Run screen: steps and their states, the current step, countdown, balance, controls.
+
+Everything shown comes from the app's :class:`~pmt_lab.tui.model.RunModel`; the screen
+redraws when the app bumps ``run_revision``. Pause, resume and abort go to the engine
+(abort behind a confirmation); operator prompts arrive as modal dialogs on top.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import logging
+from typing import ClassVar
+
+from sqlalchemy import select
+from textual import work
+from textual.app import ComposeResult
+from textual.binding import Binding, BindingType
+from textual.containers import Horizontal, Vertical
+from textual.widgets import DataTable, Label, Sparkline, Static
+
+from pmt_lab.db.models import Run, Sample
+from pmt_lab.protocols.recorder import FINISHED
+from pmt_lab.tui.dialogs import PickDialog
+from pmt_lab.tui.screens.base import PmtScreen
+from pmt_lab.tui.widgets import Countdown
+from pmt_lab.tui.widgets.countdown import format_seconds
+
+logger = logging.getLogger(__name__)
+
+STATE_MARKS = {
+    "pending": "·",
+    "running": "▶",
+    "done": "✔",
+    "fault": "✘",
+    "interrupted": "!",
+    "skipped": "–",
+    "failed": "✘",
+}
+
+
+class RunScreen(PmtScreen):
+    """Run the PMT protocol on the station."""
+
+    SCREEN_TITLE = "Run"
+    BINDINGS: ClassVar[list[BindingType]] = [
+        Binding("n", "new_run", "New run"),
+        Binding("p", "pause", "Pause/Resume"),
+        Binding("a", "abort", "Abort"),
+    ]
+
+    def compose_body(self) -> ComposeResult:
+        with Horizontal(id="run-layout"):
+            yield DataTable(id="steps", cursor_type="row", zebra_stripes=False)
+            with Vertical(id="run-detail"):
+                yield Label("No run. Press n to start one on a sample.", id="run-status")
+                yield Static("", id="step-title")
+                yield Static("", id="step-prompt")
+                yield Countdown(id="countdown")
+                yield Label("", id="reading")
+                yield Sparkline([], id="mass-curve")
+                yield Label("", id="constancy")
+                yield Static("", id="run-log")
+
+    def on_mount(self) -> None:
+        super().on_mount()
+        table = self.query_one("#steps", DataTable)
+        table.add_columns(" ", "step", "state")
+        self.watch(self.app, "run_revision", self._redraw)
+
+    def _redraw(self, _: int) -> None:
+        model = self.pmt.model
+        table = self.query_one("#steps", DataTable)
+        if table.row_count != len(model.steps):
+            table.clear()
+            for name, title, hazard in model.steps:
+                label = f"{title} ⚠" if hazard else title
+                table.add_row("", label, "", key=name)
+        for name, _, _ in model.steps:
+            state = model.states.get(name, "pending")
+            attempt = model.attempts.get(name, 0)
+            text = state if attempt <= 1 else f"{state} (#{attempt})"
+            table.update_cell(name, table.ordered_columns[0].key, STATE_MARKS.get(state, "?"))
+            table.update_cell(name, table.ordered_columns[2].key, text)
+        if model.current is not None and model.current in {n for n, _, _ in model.steps}:
+            table.move_cursor(row=table.get_row_index(model.current))
+        if model.run_id is None:
+            status = "No run. Press n to start one on a sample."
+        else:
+            status = (
+                f"Run {model.run_id} · {model.sample or 'no sample'} · {model.status.upper()}"
+                f" · protocol time {format_seconds(model.protocol_time)}"
+            )
+        self.query_one("#run-status", Label).update(status)
+        titles = {n: t for n, t, _ in model.steps}
+        current = titles.get(model.current or "", "")
+        hazard = {n: h for n, _, h in model.steps}.get(model.current or "")
+        step_text = f"[b]{current}[/b]" if current else ""
+        if hazard:
+            step_text += f"   [reverse] {hazard} [/reverse]"
+        self.query_one("#step-title", Static).update(step_text)
+        prompt = ""
+        if model.message:
+            prompt = model.message
+        elif model.prompt and model.status not in FINISHED:
+            prompt = f"waiting for the technician: {model.prompt}"
+        self.query_one("#step-prompt", Static).update(prompt)
+        countdown = self.query_one(Countdown)
+        if model.progress is not None and model.progress.step == model.current:
+            countdown.show(model.progress.label, model.progress.done, model.progress.total)
+        else:
+            countdown.clear()
+        self.query_one("#reading", Label).update(
+            f"last reading: {model.last_reading}" if model.last_reading else ""
+        )
+        self.query_one("#mass-curve", Sparkline).data = list(model.masses)
+        self.query_one("#constancy", Label).update(
+            f"mass constancy {model.constancy}" if model.constancy else ""
+        )
+        self.query_one("#run-log", Static).update("\n".join(model.log[-3:]))
+
+    def action_pause(self) -> None:
+        """Pause at the next pause point, or resume a paused run."""
+        self.pmt.action_pause_run()
+
+    def action_abort(self) -> None:
+        """Abort after a confirmation."""
+        self.pmt.action_abort_run()
+
+    def _startable_samples(self) -> list[tuple[int, str]]:
+        ctx = self.pmt.context
+        with ctx.db.read() as session:
+            busy = set(
+                session.scalars(
+                    select(Run.sample_id).where(
+                        Run.sample_id.is_not(None), Run.status.not_in(sorted(FINISHED))
+                    )
+                )
+            )
+            rows = session.scalars(
+                select(Sample)
+                .where(Sample.status.not_in(["scrapped", "completed"]))
+                .order_by(Sample.id)
+            ).all()
+            return [
+                (
+                    s.id,
+                    f"{s.label}  ({s.status}{', design ' + str(s.design_id) if s.design_id else ''})",
+                )
+                for s in rows
+                if s.id not in busy
+            ]
+
+    @work(group="run-dialog", exclusive=True)
+    async def action_new_run(self) -> None:
+        """Pick a sample and start the PMT protocol on it."""
+        if self.pmt.run_active():
+            self.notify("a run is already active", severity="warning")
+            return
+        if await self.pmt.wait_for_station() is None:
+            self.notify("the station is not open", severity="error")
+            return
+        rows = await asyncio.to_thread(self._startable_samples)
+        if not rows:
+            self.notify("no sample to run: create one on the Samples screen (3)")
+            return
+        sample_id = await self.app.push_screen_wait(
+            PickDialog("New run", "Run the PMT protocol on which sample?", rows)
+        )
+        if sample_id is not None:
+            await self.pmt.start_run(sample_id)

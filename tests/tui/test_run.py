@@ -1,0 +1,157 @@
+"""A whole PMT protocol through the TUI: Pilot at the keyboard, simulated station on the
+virtual clock; prompts answered, measurements typed (one refused), pause/resume and an
+abort; the UV banner seen on and off."""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Any
+
+from sqlalchemy import select
+
+from pmt_lab.db.models import Event, Measurement, Run
+from pmt_lab.tui.app import PmtLabApp
+from pmt_lab.tui.dialogs import (
+    ChoiceDialog,
+    ConfirmDialog,
+    MeasureDialog,
+    PickDialog,
+    TextDialog,
+    YesNoDialog,
+)
+from pmt_lab.tui.messages import HazardChanged
+
+#: What the technician reads off the caliper (mm) at each measuring step.
+LENGTHS = {
+    "measure_initial": 20.0,
+    "measure_swollen": 24.4,
+    "sandwich": 24.3,
+    "measure_exposed": 23.9,
+    "measure_washed": 22.1,
+    "measure_dried": 19.6,
+}
+
+
+async def wait_for(pilot: Any, condition: Any, what: str, limit: float = 20.0) -> None:
+    """Let the app run until ``condition()`` holds (wall-time bound, not a sleep on it)."""
+    loop = asyncio.get_running_loop()
+    deadline = loop.time() + limit
+    while not condition():
+        if loop.time() > deadline:
+            raise AssertionError(f"timed out waiting for {what}; screen {pilot.app.screen!r}")
+        await pilot.pause(0.01)
+
+
+def dialog(app: PmtLabApp) -> Any:
+    screen = app.screen
+    return screen if getattr(screen, "key", "") else None
+
+
+async def type_text(pilot: Any, text: str) -> None:
+    await pilot.press(*("full_stop" if c == "." else c for c in text))
+
+
+async def test_whole_protocol_through_the_tui(app: PmtLabApp, bench: Any) -> None:
+    hazards: list[str] = []
+
+    def hook(message: Any) -> None:
+        if isinstance(message, HazardChanged):
+            hazards.append(message.text)
+
+    async with app.run_test(size=(100, 32), message_hook=hook) as pilot:
+        await wait_for(pilot, lambda: app.station is not None, "the station")
+        assert app.station is not None and app.station.simulated
+        await pilot.press("n")
+        await wait_for(pilot, lambda: isinstance(app.screen, PickDialog), "the sample list")
+        await pilot.press("enter")  # PF-01-01, the one with the dome design
+        await wait_for(pilot, lambda: app.active_run is not None, "the run")
+        refused = paused = False
+        seen: list[str] = []
+        while app.run_active():
+            await wait_for(
+                pilot, lambda: dialog(app) is not None or not app.run_active(), "a prompt"
+            )
+            d = dialog(app)
+            if d is None:
+                break
+            seen.append(d.key)
+            if isinstance(d, MeasureDialog):
+                step = d.key.split("/")[1]
+                value = 0.48 if d.request.quantity == "thickness" else LENGTHS[step]
+                if not refused:
+                    await type_text(pilot, "250")  # out of range: refused, dialog stays
+                    await pilot.press("enter")
+                    await pilot.pause()
+                    assert "outside the allowed range" in str(
+                        d.query_one("#dialog-error").render()
+                    )
+                    assert app.screen is d
+                    await pilot.press(*["backspace"] * 3)
+                    refused = True
+                await type_text(pilot, f"{value:g}")
+                await pilot.press("enter")
+            elif isinstance(d, ConfirmDialog):
+                if d.key == "wash/start" and not paused:
+                    await pilot.press("f5")  # pause: takes effect once this prompt is answered
+                    await pilot.press("enter")
+                    await wait_for(pilot, lambda: app.model.status == "paused", "the pause")
+                    assert app.active_run is not None and app.active_run.status == "paused"
+                    await pilot.pause()
+                    assert dialog(app) is None  # nothing goes on while paused
+                    await pilot.press("f5")
+                    await wait_for(pilot, lambda: app.model.status == "running", "the resume")
+                    paused = True
+                    continue
+                if d.key == "exposure/end":
+                    assert "PRINTER UV ON" in app.uv
+                    assert d.has_class("hazard")
+                await pilot.press("enter")
+            elif isinstance(d, ChoiceDialog):
+                raise AssertionError(f"unexpected choice {d.key}: {d.text}")
+            elif isinstance(d, TextDialog):
+                assert d.key == "scan/file"
+                await type_text(pilot, "scan")
+                await pilot.press("enter")
+            await pilot.pause()
+        await wait_for(pilot, lambda: app.model.status == "completed", "completion")
+        assert paused and refused
+        assert "exposure/start" in seen and "postcure/place" in seen
+        assert hazards[0].startswith("PRINTER UV ON") and hazards[1] == ""
+        assert hazards[2].startswith("LAMP UV ON") and hazards[3] == ""
+        assert app.uv == ""
+        run_id = app.model.run_id
+
+        # A second run, aborted at its first prompt through F8 and a confirmation.
+        await pilot.press("n")
+        await wait_for(pilot, lambda: isinstance(app.screen, PickDialog), "the sample list")
+        await pilot.press("enter")
+        await wait_for(pilot, lambda: dialog(app) is not None, "the first prompt")
+        assert isinstance(dialog(app), MeasureDialog)
+        await pilot.press("f8")
+        await wait_for(pilot, lambda: isinstance(app.screen, YesNoDialog), "the abort question")
+        await pilot.press("y")
+        await wait_for(pilot, lambda: app.model.status == "aborted", "the abort")
+        await wait_for(pilot, lambda: dialog(app) is None, "the prompt to close")
+        aborted_id = app.model.run_id
+        await app.close_station()
+
+    db = bench.context.db
+    with db.read() as session:
+        done = session.get(Run, run_id)
+        aborted = session.get(Run, aborted_id)
+        assert done is not None and done.status == "completed"
+        assert aborted is not None and aborted.status == "aborted"
+        kinds = list(session.scalars(select(Event.kind).where(Event.run_id == run_id)))
+        assert "run.paused" in kinds and "run.resumed" in kinds
+        assert kinds.count("lamp.on") == 1 and kinds.count("lamp.off") == 1
+        typed = session.scalars(
+            select(Measurement).where(
+                Measurement.run_id == run_id, Measurement.quantity == "length"
+            )
+        ).all()
+        assert len(typed) == 10
+        assert {m.value for m in typed if m.step == 1} == {20.0}
+        masses = session.scalars(
+            select(Measurement).where(Measurement.run_id == run_id, Measurement.quantity == "mass")
+        ).all()
+        assert masses and all(m.value > 0 for m in masses)
