@@ -200,3 +200,34 @@ async def test_scaled_and_system_clocks() -> None:
     assert clocks[0].now().tzinfo is UTC
     with pytest.raises(ValueError):
         ScaledClock(0)
+
+
+async def test_scaled_clock_speed_changes_keep_time_continuous() -> None:
+    clock = ScaledClock(1000.0)
+    await clock.sleep(10)
+    before = clock.monotonic()
+    clock.set_speed(2000.0)
+    assert clock.monotonic() >= before  # no jump back
+    t0 = clock.monotonic()
+    await clock.sleep(20)  # 10 ms of wall time at the new speed
+    assert clock.monotonic() - t0 >= 20
+    with pytest.raises(ValueError):
+        clock.set_speed(0)
+
+
+async def test_virtual_clock_can_stand_still_without_actors() -> None:
+    import asyncio
+
+    clock = VirtualClock(idle_jumps=False)
+    sleeper = asyncio.ensure_future(clock.sleep(60))
+    for _ in range(20):
+        await asyncio.sleep(0)
+    assert clock.monotonic() == 0 and not sleeper.done()  # nobody acts: time stands still
+
+    async def actor() -> None:
+        await clock.sleep(120)
+
+    task = asyncio.ensure_future(actor())
+    clock.register(task)
+    await task
+    assert clock.monotonic() == 120 and sleeper.done()

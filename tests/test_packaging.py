@@ -138,6 +138,8 @@ def test_wheel_installs_only_pmt_lab(tmp_path: Path) -> None:
     assert sorted(p.name for p in site.iterdir() if not p.name.endswith(".dist-info")) == [
         "pmt_lab"
     ]
+    # The TUI's stylesheet is package data: without it the app cannot start.
+    assert (site / "pmt_lab" / "tui" / "app.tcss").is_file()
     for name in ("drivers", "protocols", "simulators"):
         failed = subprocess.run(
             [str(python), "-c", f"import {name}"],

@@ -97,7 +97,7 @@ class PmtLabApp(App[None]):
     DEFAULT_MODE = "run"
     BINDINGS: ClassVar[list[BindingType]] = [
         *(
-            Binding(key, f"switch_mode('{mode}')", label, show=True)
+            Binding(key, f"switch_mode('{mode}')", label, show=False)
             for key, mode, label in MODE_KEYS
         ),
         Binding("f5", "pause_run", "Pause/Resume", show=False, priority=True),
@@ -356,8 +356,10 @@ class PmtLabApp(App[None]):
         self.model.message = message.message
         self.run_revision += 1
         self.data_revision += 1
-        severity = "information" if message.status == "completed" else "warning"
-        self.notify(f"run {message.run_id} {message.status} {message.message}", severity=severity)
+        self.notify(
+            f"run {message.run_id} {message.status} {message.message}",
+            severity="information" if message.status == "completed" else "warning",
+        )
         if self.model.printer_uv:
             # The printer cannot be switched off from here: the technician must look.
             self.uv = "RUN ENDED DURING THE EXPOSURE — the printer may still be exposing"
@@ -451,4 +453,3 @@ class PmtLabApp(App[None]):
         """The station clock's time (for records the app writes itself)."""
         station = self.station
         return station.clock.now() if station is not None else dt.datetime.now(dt.UTC)
-

@@ -41,9 +41,7 @@ def dome_files() -> dict[str, tuple[str, bytes]]:
     result = design(builtin_target("dome"), DesignParameters())
     with tempfile.TemporaryDirectory() as tmp:
         files = write_all(result, Path(tmp))
-        return {
-            role: (Path(p).name, Path(p).read_bytes()) for role, p in files.items() if p
-        }
+        return {role: (Path(p).name, Path(p).read_bytes()) for role, p in files.items() if p}
 
 
 @pytest.fixture
@@ -60,7 +58,9 @@ def fixed_time(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(repository, "utcnow", utcnow)
     for column in (models.Batch.created_at, models.Sample.created_at, models.Design.created_at):
         monkeypatch.setattr(column.property.columns[0].default, "arg", lambda ctx: utcnow())
-    monkeypatch.setattr(models.Measurement.time.property.columns[0].default, "arg", lambda c: utcnow())
+    monkeypatch.setattr(
+        models.Measurement.time.property.columns[0].default, "arg", lambda c: utcnow()
+    )
     monkeypatch.setattr(
         models.Measurement.recorded_at.property.columns[0].default, "arg", lambda c: utcnow()
     )
@@ -68,11 +68,15 @@ def fixed_time(monkeypatch: pytest.MonkeyPatch) -> None:
 
 @pytest.fixture
 def settings(tmp_path: Path) -> Settings:
-    return load_settings(overrides={"database.url": f"sqlite:///{tmp_path / 'tui.sqlite'}"}).settings
+    return load_settings(
+        overrides={"database.url": f"sqlite:///{tmp_path / 'tui.sqlite'}"}
+    ).settings
 
 
 @pytest.fixture
-def db(settings: Settings, fixed_time: None, dome_files: dict[str, tuple[str, bytes]]) -> Iterator[Database]:
+def db(
+    settings: Settings, fixed_time: None, dome_files: dict[str, tuple[str, bytes]]
+) -> Iterator[Database]:
     """Batch PF-01 with samples PF-01-01…03; PF-01-01 carries the dome design; two
     coupon readings of PF-01-02."""
     database = open_database(settings)
@@ -96,7 +100,9 @@ def db(settings: Settings, fixed_time: None, dome_files: dict[str, tuple[str, by
         session.add(design)
         session.flush()
         samples[0].design_id = design.id
-        record_event(session, ACTOR, "design.attached", {"design_id": design.id}, sample_id=samples[0].id)
+        record_event(
+            session, ACTOR, "design.attached", {"design_id": design.id}, sample_id=samples[0].id
+        )
         for step, region, value in ((1, "irr", 20.02), (1, "non", 19.97)):
             session.add(
                 Measurement(
@@ -123,9 +129,15 @@ class Bench:
 
 
 @pytest.fixture
-def bench(settings: Settings, db: Database, tmp_path: Path) -> Bench:
+def usb_folder(tmp_path: Path) -> Path:
+    """The simulated printer's USB stick."""
+    return tmp_path / "usb"
+
+
+@pytest.fixture
+def bench(settings: Settings, db: Database, usb_folder: Path) -> Bench:
     clock = VirtualClock(wall_start=EPOCH, idle_jumps=False)
-    usb = tmp_path / "usb"
+    usb = usb_folder
 
     def open_station() -> contextlib.AbstractAsyncContextManager[Any]:
         return simulated_station(settings, clock, usb_folder=usb)

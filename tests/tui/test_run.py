@@ -82,9 +82,7 @@ async def test_whole_protocol_through_the_tui(app: PmtLabApp, bench: Any) -> Non
                     await type_text(pilot, "250")  # out of range: refused, dialog stays
                     await pilot.press("enter")
                     await pilot.pause()
-                    assert "outside the allowed range" in str(
-                        d.query_one("#dialog-error").render()
-                    )
+                    assert "outside the allowed range" in str(d.query_one("#dialog-error").render())
                     assert app.screen is d
                     await pilot.press(*["backspace"] * 3)
                     refused = True

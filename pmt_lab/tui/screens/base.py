@@ -23,17 +23,31 @@ class PmtScreen(Screen[None]):
 
     SCREEN_TITLE = ""
 
+    def __init__(self) -> None:
+        super().__init__()
+        self._bar_shown: tuple[str, bool, str, str] | None = None
+
     @property
     def pmt(self) -> PmtLabApp:
         """The app, typed."""
         return cast("PmtLabApp", self.app)
 
     def compose(self) -> ComposeResult:
-        yield StationBar(f"pmt-lab · {self.SCREEN_TITLE}")
+        yield StationBar(
+            [
+                ("1", "Run"),
+                ("2", "Station"),
+                ("3", "Samples"),
+                ("4", "Measure"),
+                ("5", "Designs"),
+                ("6", "Reports"),
+            ],
+            self.SCREEN_TITLE,
+        )
         yield HazardBanner()
         with Container(id="body"):
             yield from self.compose_body()
-        yield Footer()
+        yield Footer(compact=True)
 
     def compose_body(self) -> ComposeResult:
         """The screen's own content."""
@@ -51,7 +65,8 @@ class PmtScreen(Screen[None]):
         app = self.pmt
         run = ""
         if app.model.run_id is not None:
-            run = f"run {app.model.run_id} {app.model.sample} {app.model.status}"
-        self.query_one(StationBar).show(
-            app.context.actor.station, app.context.simulated, app.speed_label(), run
-        )
+            run = f"run {app.model.run_id} {app.model.status.upper()}"
+        shown = (app.context.actor.station, app.context.simulated, app.speed_label(), run)
+        if shown != self._bar_shown:
+            self._bar_shown = shown
+            self.query_one(StationBar).show(*shown)

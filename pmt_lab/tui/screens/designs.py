@@ -278,9 +278,7 @@ class DesignsScreen(PmtScreen):
             self.notify(f"design failed: {message.error}", severity="error")
             return
         size = message.summary.get("pattern_size_mm") or [0.0, 0.0]
-        self.notify(
-            f"design {message.design_id} stored: pattern {size[0]:.1f} × {size[1]:.1f} mm"
-        )
+        self.notify(f"design {message.design_id} stored: pattern {size[0]:.1f} × {size[1]:.1f} mm")
         self.pmt.data_revision += 1
 
 
@@ -291,6 +289,3 @@ def _printer_profile(app: Any) -> str:
     from pmt_lab.design.pipeline import DesignParameters
 
     return str(DesignParameters().printer)
-
-
-

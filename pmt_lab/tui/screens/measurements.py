@@ -165,7 +165,7 @@ def correct_measurement(
 class MeasurementsScreen(PmtScreen):
     """Enter and correct a sample's readings."""
 
-    SCREEN_TITLE = "Measurements"
+    SCREEN_TITLE = "Measure"
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("s", "pick_sample", "Sample"),
         Binding("a", "add", "Add"),
@@ -202,9 +202,13 @@ class MeasurementsScreen(PmtScreen):
                 return []
             rows = measurements_for_sample(session, sample)
             superseded = {m.supersedes_id: m.id for m in rows if m.supersedes_id is not None}
-            out = []
+            out: list[tuple[str, ...]] = []
             for m in rows:
-                if m.quantity not in CSV_QUANTITIES or m.run_id is not None and m.quantity == "mass":
+                if (
+                    m.quantity not in CSV_QUANTITIES
+                    or m.run_id is not None
+                    and m.quantity == "mass"
+                ):
                     continue  # weighings of a run are shown on the Run screen
                 note = m.note
                 if m.id in superseded:
@@ -339,7 +343,10 @@ class MeasurementsScreen(PmtScreen):
                 f"Correct reading {measurement_id}",
                 f"{row[3]} {row[2]} after step {row[1]}: {row[4]} {row[5]}. The old value stays "
                 "in the record, marked as superseded.",
-                [("value", f"new value ({row[5]})", str(row[4]), None), ("reason", "reason", "", None)],
+                [
+                    ("value", f"new value ({row[5]})", str(row[4]), None),
+                    ("reason", "reason", "", None),
+                ],
                 validate,
             )
         )

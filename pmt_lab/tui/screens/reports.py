@@ -33,7 +33,12 @@ def compute_tables(db: object, batch: str | None) -> tuple[str, str, str, str]:
         batch_id = get_batch(session, batch).id if batch else None
         values = specimen_values(session, "length", batch_id)
     t1, t2 = table1(values, "length"), table2(values)
-    return render.table1_text(t1), render.table2_text(t2), render.table1_csv(t1), render.table2_csv(t2)
+    return (
+        render.table1_text(t1),
+        render.table2_text(t2),
+        render.table1_csv(t1),
+        render.table2_csv(t2),
+    )
 
 
 def export_tables(folder: str, batch: str | None, csv1: str, csv2: str) -> list[Path]:
@@ -58,7 +63,7 @@ class ReportsScreen(PmtScreen):
 
     def __init__(self) -> None:
         super().__init__()
-        self.batch: str | None = None
+        self.batch_label: str | None = None
         self._csv = ("", "")
 
     def compose_body(self) -> ComposeResult:
@@ -78,14 +83,14 @@ class ReportsScreen(PmtScreen):
     async def _load(self) -> None:
         try:
             text1, text2, csv1, csv2 = await asyncio.to_thread(
-                compute_tables, self.pmt.context.db, self.batch
+                compute_tables, self.pmt.context.db, self.batch_label
             )
         except Exception as exc:
             self.query_one("#report-head", Static).update(f"cannot compute: {exc}")
             return
         self._csv = (csv1, csv2)
         self.query_one("#report-head", Static).update(
-            f"[b]{self.batch or ALL}[/b] (b: other batch, x: export CSV) — lengths in mm, "
+            f"[b]{self.batch_label or ALL}[/b] (b: other batch, x: export CSV) — lengths in mm, "
             "mean ± SD (n)"
         )
         self.query_one("#table1", Static).update(f"[b]Table 1[/b]\n{text1}")
@@ -103,7 +108,7 @@ class ReportsScreen(PmtScreen):
             PickDialog("Batch", "Tables for which batch?", list(enumerate(labels)))
         )
         if index is not None:
-            self.batch = None if index == 0 else labels[index]
+            self.batch_label = None if index == 0 else labels[index]
             self._load()
 
     @work(group="reports-dialog", exclusive=True, exit_on_error=False)
@@ -120,7 +125,7 @@ class ReportsScreen(PmtScreen):
         if folder is None:
             return
         try:
-            paths = await asyncio.to_thread(export_tables, folder, self.batch, *self._csv)
+            paths = await asyncio.to_thread(export_tables, folder, self.batch_label, *self._csv)
         except OSError as exc:
             self.notify(f"export failed: {exc}", severity="error")
             return

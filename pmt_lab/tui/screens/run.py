@@ -16,7 +16,7 @@ from textual import work
 from textual.app import ComposeResult
 from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
-from textual.widgets import DataTable, Label, Sparkline, Static
+from textual.widgets import DataTable, Sparkline, Static
 
 from pmt_lab.db.models import Run, Sample
 from pmt_lab.protocols.recorder import FINISHED
@@ -48,41 +48,60 @@ class RunScreen(PmtScreen):
         Binding("a", "abort", "Abort"),
     ]
 
+    def __init__(self) -> None:
+        super().__init__()
+        self._shown: dict[str, str] = {}
+        self._cells: dict[str, str] = {}
+        self._run_shown: int | None = None
+        self._cursor_shown: str | None = None
+        self._masses_shown = -1
+
     def compose_body(self) -> ComposeResult:
         with Horizontal(id="run-layout"):
             yield DataTable(id="steps", cursor_type="row", zebra_stripes=False)
             with Vertical(id="run-detail"):
-                yield Label("No run. Press n to start one on a sample.", id="run-status")
+                yield Static("No run. Press n to start one on a sample.", id="run-status")
                 yield Static("", id="step-title")
                 yield Static("", id="step-prompt")
                 yield Countdown(id="countdown")
-                yield Label("", id="reading")
+                yield Static("", id="reading")
                 yield Sparkline([], id="mass-curve")
-                yield Label("", id="constancy")
+                yield Static("", id="constancy")
                 yield Static("", id="run-log")
 
     def on_mount(self) -> None:
         super().on_mount()
         table = self.query_one("#steps", DataTable)
-        table.add_columns(" ", "step", "state")
+        table.add_columns(" ", "step")
         self.watch(self.app, "run_revision", self._redraw)
+
+    def _set(self, selector: str, text: str) -> None:
+        # Only what changed is updated: a countdown tick repaints two lines, not the screen.
+        if self._shown.get(selector) != text:
+            self._shown[selector] = text
+            self.query_one(selector, Static).update(text)
 
     def _redraw(self, _: int) -> None:
         model = self.pmt.model
         table = self.query_one("#steps", DataTable)
-        if table.row_count != len(model.steps):
+        if table.row_count != len(model.steps) or self._run_shown != model.run_id:
             table.clear()
+            self._cells.clear()
+            self._run_shown = model.run_id
             for name, title, hazard in model.steps:
                 label = f"{title} ⚠" if hazard else title
-                table.add_row("", label, "", key=name)
-        for name, _, _ in model.steps:
+                table.add_row("", label, key=name)
+        for name in [step[0] for step in model.steps]:
             state = model.states.get(name, "pending")
             attempt = model.attempts.get(name, 0)
             text = state if attempt <= 1 else f"{state} (#{attempt})"
-            table.update_cell(name, table.ordered_columns[0].key, STATE_MARKS.get(state, "?"))
-            table.update_cell(name, table.ordered_columns[2].key, text)
-        if model.current is not None and model.current in {n for n, _, _ in model.steps}:
-            table.move_cursor(row=table.get_row_index(model.current))
+            if self._cells.get(name) != text:
+                self._cells[name] = text
+                table.update_cell(name, table.ordered_columns[0].key, STATE_MARKS.get(state, "?"))
+        names = [n for n, _, _ in model.steps]
+        if model.current in names and self._cursor_shown != model.current:
+            self._cursor_shown = model.current
+            table.move_cursor(row=names.index(model.current))
         if model.run_id is None:
             status = "No run. Press n to start one on a sample."
         else:
@@ -90,33 +109,34 @@ class RunScreen(PmtScreen):
                 f"Run {model.run_id} · {model.sample or 'no sample'} · {model.status.upper()}"
                 f" · protocol time {format_seconds(model.protocol_time)}"
             )
-        self.query_one("#run-status", Label).update(status)
+        self._set("#run-status", status)
         titles = {n: t for n, t, _ in model.steps}
         current = titles.get(model.current or "", "")
         hazard = {n: h for n, _, h in model.steps}.get(model.current or "")
-        step_text = f"[b]{current}[/b]" if current else ""
+        state = model.states.get(model.current or "", "")
+        step_text = f"[b]{current}[/b] ({state})" if current else ""
         if hazard:
             step_text += f"   [reverse] {hazard} [/reverse]"
-        self.query_one("#step-title", Static).update(step_text)
+        self._set("#step-title", step_text)
         prompt = ""
         if model.message:
             prompt = model.message
         elif model.prompt and model.status not in FINISHED:
             prompt = f"waiting for the technician: {model.prompt}"
-        self.query_one("#step-prompt", Static).update(prompt)
+        self._set("#step-prompt", prompt)
         countdown = self.query_one(Countdown)
         if model.progress is not None and model.progress.step == model.current:
             countdown.show(model.progress.label, model.progress.done, model.progress.total)
         else:
             countdown.clear()
-        self.query_one("#reading", Label).update(
-            f"last reading: {model.last_reading}" if model.last_reading else ""
-        )
-        self.query_one("#mass-curve", Sparkline).data = list(model.masses)
-        self.query_one("#constancy", Label).update(
-            f"mass constancy {model.constancy}" if model.constancy else ""
-        )
-        self.query_one("#run-log", Static).update("\n".join(model.log[-3:]))
+        self._set("#reading", f"last reading: {model.last_reading}" if model.last_reading else "")
+        if self._masses_shown != len(model.masses):
+            self._masses_shown = len(model.masses)
+            spark = self.query_one("#mass-curve", Sparkline)
+            spark.data = list(model.masses)
+            spark.display = bool(model.masses)
+        self._set("#constancy", f"mass constancy {model.constancy}" if model.constancy else "")
+        self._set("#run-log", "\n".join(model.log[-3:]))
 
     def action_pause(self) -> None:
         """Pause at the next pause point, or resume a paused run."""
@@ -144,7 +164,8 @@ class RunScreen(PmtScreen):
             return [
                 (
                     s.id,
-                    f"{s.label}  ({s.status}{', design ' + str(s.design_id) if s.design_id else ''})",
+                    f"{s.label}  ({s.status}"
+                    + (f", design {s.design_id})" if s.design_id else ", no design)"),
                 )
                 for s in rows
                 if s.id not in busy

@@ -73,15 +73,15 @@ def sample_history(session: object, sample_id: int) -> str:
     superseded = {m.supersedes_id for m in measurements if m.supersedes_id is not None}
     lines.append(f"[b]measurements ({len(measurements)})[/b]")
     for m in measurements:
-        if m.quantity not in ("length", "thickness", "mass") or m.run_id is not None and (
-            m.quantity == "mass"
+        if (
+            m.quantity not in ("length", "thickness", "mass")
+            or m.run_id is not None
+            and (m.quantity == "mass")
         ):
             continue
         mark = " (superseded)" if m.id in superseded else ""
         region = m.region or "-"
-        lines.append(
-            f"  step {m.step} {region:<3} {m.quantity:<9} {m.value:9.3f} {m.unit}{mark}"
-        )
+        lines.append(f"  step {m.step} {region:<3} {m.quantity:<9} {m.value:9.3f} {m.unit}{mark}")
     masses = [m for m in measurements if m.quantity == "mass" and m.run_id is not None]
     if masses:
         lines.append(f"  {len(masses)} weighings, last {masses[-1].value:.4f} g")
@@ -104,6 +104,7 @@ class SamplesScreen(PmtScreen):
     """Batches and samples."""
 
     SCREEN_TITLE = "Samples"
+    AUTO_FOCUS = "#samples"
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("slash", "search", "Search"),
         Binding("b", "new_batch", "New batch"),
@@ -144,9 +145,7 @@ class SamplesScreen(PmtScreen):
             ]
             batches = "  ".join(f"{b.label} ({n})" for b, n in list_batches(session))
         if needle:
-            rows = [
-                r for r in rows if needle in f"{r.label} {r.batch} {r.status}".lower()
-            ]
+            rows = [r for r in rows if needle in f"{r.label} {r.batch} {r.status}".lower()]
         return rows, batches
 
     @work(group="samples-load", exclusive=True, exit_on_error=False)

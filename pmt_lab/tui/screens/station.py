@@ -135,7 +135,9 @@ class StationScreen(PmtScreen):
                 folder = station.printer.usb_folder if station else None
                 ok = folder is not None and folder.exists()
                 result = DeviceChecked(
-                    name, "ready" if ok else "no stick", station.printer.profile.key if station else ""
+                    name,
+                    "ready" if ok else "no stick",
+                    station.printer.profile.key if station else "",
                 )
         except Exception as exc:
             result = DeviceChecked(name, "error", f"{type(exc).__name__}: {exc}")

@@ -42,33 +42,39 @@ class HazardBanner(Static):
 
 
 class StationBar(Widget):
-    """One line: app, station name, SIMULATED or REAL, clock speed, current run."""
+    """One line: the screens (current one highlighted), then SIMULATED or REAL and the run."""
 
     DEFAULT_CSS = """
     StationBar { height: 1; width: 100%; layout: horizontal; background: $panel; }
-    StationBar > #bar-title { width: 1fr; padding: 0 1; text-style: bold; }
+    StationBar > #bar-tabs { width: 1fr; padding: 0 0; }
     StationBar > #bar-kind { width: auto; padding: 0 1; text-style: bold; }
     StationBar.simulated > #bar-kind { background: $warning; color: $text; }
     StationBar.real > #bar-kind { background: $success; color: $text; }
     """
 
-    def __init__(self, title: str) -> None:
+    def __init__(self, tabs: list[tuple[str, str]], current: str) -> None:
         super().__init__()
-        self.title_text = title
+        self.tabs = tabs
+        self.current = current
 
     def compose(self) -> ComposeResult:
-        yield Static(self.title_text, id="bar-title")
+        parts = []
+        for key, label in self.tabs:
+            if label == self.current:
+                parts.append(f"[b reverse]{key} {label}[/]")
+            else:
+                parts.append(f"[b]{key}[/b] {label}")
+        yield Static(" " + " ".join(parts), id="bar-tabs")
         yield Static("", id="bar-kind")
 
     def show(self, station: str, simulated: bool, speed: str, run: str) -> None:
-        """Update the bar's texts."""
-        parts = [self.title_text, station]
-        if run:
-            parts.append(run)
-        self.query_one("#bar-title", Static).update("  ·  ".join(parts))
-        kind = "SIMULATED STATION" if simulated else "REAL STATION"
+        """Update the right-hand label (the tabs are fixed)."""
+        kind = "SIMULATED" if simulated else "REAL"
         if simulated and speed:
             kind = f"{kind} {speed}"
-        self.query_one("#bar-kind", Static).update(kind)
+        text = f"{kind} · {run}" if run else f"{kind} STATION"
+        text = text.replace("running", "RUNNING")
+        self.query_one("#bar-kind", Static).update(text)
+        self.tooltip = station
         self.set_class(simulated, "simulated")
         self.set_class(not simulated, "real")

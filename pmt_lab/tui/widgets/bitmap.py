@@ -46,7 +46,9 @@ def bitmap_text(pixels: NDArray[np.bool_], width: int, height: int) -> str:
     cells[:out_h] = grid[:out_h, :out_w]
     lines = []
     for r in range(0, cells.shape[0], 2):
-        lines.append("".join(_CHARS[bool(a), bool(b)] for a, b in zip(cells[r], cells[r + 1])))
+        lines.append(
+            "".join(_CHARS[bool(a), bool(b)] for a, b in zip(cells[r], cells[r + 1], strict=True))
+        )
     return "\n".join(lines)
 
 

@@ -46,6 +46,8 @@ class Countdown(Vertical):
     def __init__(self, *, id: str | None = None) -> None:
         super().__init__(id=id)
         self._fraction: float | None = None
+        self._label = "no timed phase"
+        self._bar = ""
 
     def compose(self) -> ComposeResult:
         yield Label("no timed phase", id="countdown-label")
@@ -54,24 +56,28 @@ class Countdown(Vertical):
     def show(self, label: str, done: float, total: float) -> None:
         """Show ``done`` of ``total`` s of the phase ``label``."""
         left = max(0.0, total - done)
-        self.query_one("#countdown-label", Label).update(
-            f"{label}: {format_seconds(left)} left of {format_seconds(total)}"
-        )
-        self._fraction = done / total if total > 0 else 1.0
-        self._draw()
+        text = f"{label}: {format_seconds(left)} left of {format_seconds(total)}"
+        fraction = done / total if total > 0 else 1.0
+        if text != self._label:
+            self._label = text
+            self.query_one("#countdown-label", Label).update(text)
+        if fraction != self._fraction:
+            self._fraction = fraction
+            self._draw()
 
     def clear(self) -> None:
         """No timed phase now."""
-        self.query_one("#countdown-label", Label).update("no timed phase")
-        self._fraction = None
-        self._draw()
+        if self._label != "no timed phase" or self._fraction is not None:
+            self._label = "no timed phase"
+            self.query_one("#countdown-label", Label).update(self._label)
+            self._fraction = None
+            self._draw()
 
     def on_resize(self) -> None:
         self._draw()
 
     def _draw(self) -> None:
-        bar = self.query_one("#countdown-bar", Static)
-        if self._fraction is None:
-            bar.update("")
-            return
-        bar.update(bar_text(self._fraction, max(self.size.width, 20)))
+        text = "" if self._fraction is None else bar_text(self._fraction, max(self.size.width, 20))
+        if text != self._bar:
+            self._bar = text
+            self.query_one("#countdown-bar", Static).update(text)
