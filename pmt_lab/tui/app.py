@@ -26,7 +26,7 @@ from textual.reactive import reactive
 from pmt_lab.db.models import Design, Run, Sample
 from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
 from pmt_lab.protocols.operator import Confirmation
-from pmt_lab.protocols.pmt import PMT_PROTOCOL, PROTOCOLS
+from pmt_lab.protocols.pmt import PROTOCOLS
 from pmt_lab.protocols.recorder import FINISHED
 from pmt_lab.tui.context import StationContext
 from pmt_lab.tui.dialogs import ConfirmDialog, PickDialog, YesNoDialog
@@ -263,7 +263,7 @@ class PmtLabApp(App[None]):
         station = await asyncio.to_thread(self._prepare_station, sample_id)
         self.operator = TuiOperator(self, self._hands(station))
         run = ProtocolRun.create(
-            PMT_PROTOCOL,
+            self.context.protocol,
             self.context.params,
             self.context.db,
             self.context.actor,

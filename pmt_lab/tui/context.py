@@ -15,8 +15,9 @@ from typing import TYPE_CHECKING, Protocol
 
 from pmt_lab.db import Database
 from pmt_lab.db.repository import Actor
+from pmt_lab.protocols.engine import ProtocolDefinition
 from pmt_lab.protocols.operator import Confirmation
-from pmt_lab.protocols.pmt import PMTParameters
+from pmt_lab.protocols.pmt import PMT_PROTOCOL, PMTParameters
 from pmt_lab.protocols.pmt_devices import ScanEvaluator
 from pmt_lab.protocols.recorder import RunState
 
@@ -75,6 +76,8 @@ class StationContext:
         Opens the caliper readout (the Measurements screen's "read caliper"), or ``None``.
     speeds
         Clock speeds the fast-forward key cycles through (simulated clocks only).
+    protocol
+        The protocol new runs follow (the PMT protocol).
     """
 
     db: Database
@@ -86,3 +89,4 @@ class StationContext:
     evaluator_for: Callable[[int, str], ScanEvaluator] | None = None
     caliper: Callable[[Station], CaliperReader | None] | None = None
     speeds: tuple[float, ...] = ()
+    protocol: ProtocolDefinition = PMT_PROTOCOL

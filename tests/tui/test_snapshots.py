@@ -40,7 +40,7 @@ async def settle(pilot: Any) -> None:
     """Wait until the station is open and every screen worker has finished."""
     app: PmtLabApp = pilot.app
     await app.wait_for_station()
-    for _ in range(200):
+    for _ in range(50):
         busy = [w for w in app.workers if w.group not in BACKGROUND and not w.is_finished]
         if not busy:
             break

@@ -28,15 +28,13 @@ from pmt_lab.db import Database
 from pmt_lab.db.models import Design
 from pmt_lab.db.repository import Actor, find_sample, record_event, store_file
 from pmt_lab.errors import BadInputError
+from pmt_lab.tui.design_worker import PERIMETERS, TARGETS, compute_design, compute_in_child
 from pmt_lab.tui.dialogs import FormDialog
 from pmt_lab.tui.messages import DesignDone
 from pmt_lab.tui.screens.base import PmtScreen
 from pmt_lab.tui.widgets import BitmapPreview
 
 logger = logging.getLogger(__name__)
-
-TARGETS = ("dome", "saddle", "gyroid")
-PERIMETERS = ("none", "partial", "full")
 
 
 @dataclass
@@ -80,6 +78,54 @@ def design_pixels(db: Database, design: Design) -> NDArray[np.bool_] | None:
     return np.asarray(Image.open(io.BytesIO(db.store.read_bytes(str(sha)))).convert("L")) > 127
 
 
+def store_design(
+    db: Database, actor: Actor, computed: dict[str, Any], printer: str, sample_label: str = ""
+) -> dict[str, Any]:
+    """Store a computed design's files and row; attach it to ``sample_label`` if given."""
+    files: dict[str, str] = computed["files"]
+    report = json.loads(Path(files["report"]).read_text())
+    with db.write() as session:
+        sample = find_sample(session, sample_label) if sample_label else None
+        if sample_label and sample is None:
+            raise BadInputError(f"no sample {sample_label!r}")
+        hashes = {
+            role: store_file(
+                session, db.store, Path(path).read_bytes(), f"design-{role}", Path(path).name
+            )
+            for role, path in files.items()
+        }
+        row = Design(
+            target=computed["target"],
+            parameters=report.get("parameters", {}),
+            shrink_ratios=report.get("shrink_ratios", {}),
+            printer_profile=printer,
+            files=hashes,
+            operator=actor.operator,
+            station=actor.station,
+        )
+        session.add(row)
+        session.flush()
+        if sample is not None:
+            sample.design_id = row.id
+        record_event(
+            session,
+            actor,
+            "design.attached" if sample is not None else "design.created",
+            {
+                "design_id": row.id,
+                "target": computed["target"],
+                "perimeter": report.get("parameters", {}).get("perimeter"),
+            },
+            sample_id=sample.id if sample is not None else None,
+        )
+        design_id = row.id
+    return {
+        "design_id": design_id,
+        "pattern_size_mm": report.get("pattern_size_mm"),
+        "iterations": computed["iterations"],
+    }
+
+
 def design_and_store(
     db: Database,
     actor: Actor,
@@ -88,67 +134,10 @@ def design_and_store(
     printer: str,
     sample_label: str = "",
 ) -> dict[str, Any]:
-    """Design ``target_name``, store it with its files, attach it to a sample if named.
-
-    Runs on a worker thread (seconds of numpy). Returns ``{design_id, pattern_size_mm,
-    seconds, ...}``.
-    """
-    from pmt_lab.design.exports import write_all
-    from pmt_lab.design.pipeline import DesignParameters, design
-    from pmt_lab.design.targets import builtin_target
-
-    if target_name not in TARGETS:
-        raise BadInputError(f"target {target_name!r}: use {', '.join(TARGETS)}")
-    if perimeter not in PERIMETERS:
-        raise BadInputError(f"perimeter {perimeter!r}: use {', '.join(PERIMETERS)}")
-    if sample_label:
-        with db.read() as session:
-            if find_sample(session, sample_label) is None:
-                raise BadInputError(f"no sample {sample_label!r}")
-    target = builtin_target(target_name)
-    params = DesignParameters(perimeter=perimeter, printer=printer)  # type: ignore[arg-type]
-    result = design(target, params)
+    """Design ``target_name`` here (blocking) and store it; for scripts and set-up."""
     with tempfile.TemporaryDirectory() as tmp:
-        files = write_all(result, Path(tmp))
-        report = json.loads(Path(str(files["report"])).read_text())
-        with db.write() as session:
-            hashes = {
-                role: store_file(
-                    session, db.store, Path(path).read_bytes(), f"design-{role}", Path(path).name
-                )
-                for role, path in files.items()
-                if path
-            }
-            row = Design(
-                target=target.name,
-                parameters=report.get("parameters", {}),
-                shrink_ratios=report.get("shrink_ratios", {}),
-                printer_profile=params.printer,
-                files=hashes,
-                operator=actor.operator,
-                station=actor.station,
-            )
-            session.add(row)
-            session.flush()
-            sample_id = None
-            if sample_label:
-                sample = find_sample(session, sample_label)
-                assert sample is not None
-                sample.design_id = row.id
-                sample_id = sample.id
-            record_event(
-                session,
-                actor,
-                "design.attached" if sample_id else "design.created",
-                {"design_id": row.id, "target": target.name, "perimeter": perimeter},
-                sample_id=sample_id,
-            )
-            design_id = row.id
-    return {
-        "design_id": design_id,
-        "pattern_size_mm": report.get("pattern_size_mm"),
-        "iterations": result.solution.iterations,
-    }
+        computed = compute_design(target_name, perimeter, printer, tmp)
+        return store_design(db, actor, computed, printer, sample_label)
 
 
 class DesignsScreen(PmtScreen):
@@ -259,13 +248,21 @@ class DesignsScreen(PmtScreen):
         self.notify(f"designing {answers['target']} ({answers['perimeter']} perimeter)…")
         self.run_design(answers["target"], answers["perimeter"], answers["sample"])
 
-    @work(group="design", exclusive=True, thread=True, exit_on_error=False)
-    def run_design(self, target: str, perimeter: str, sample: str = "") -> None:
-        """Design and store on a worker thread; the result comes back as a message."""
+    @work(group="design", exclusive=True, exit_on_error=False)
+    async def run_design(self, target: str, perimeter: str, sample: str = "") -> None:
+        """Design in a child process, store in a thread; the result comes back as a message."""
         ctx = self.pmt.context
         printer = _printer_profile(self.pmt)
         try:
-            summary = design_and_store(ctx.db, ctx.actor, target, perimeter, printer, sample)
+            if sample:
+                with ctx.db.read() as session:
+                    if find_sample(session, sample) is None:
+                        raise BadInputError(f"no sample {sample!r}")
+            with tempfile.TemporaryDirectory() as tmp:
+                computed = await compute_in_child(target, perimeter, printer, tmp)
+                summary = await asyncio.to_thread(
+                    store_design, ctx.db, ctx.actor, computed, printer, sample
+                )
         except Exception as exc:
             logger.exception("design failed")
             self.post_message(DesignDone(None, {}, f"{type(exc).__name__}: {exc}"))

@@ -11,6 +11,7 @@ import logging
 import numpy as np
 from numpy.typing import NDArray
 from textual.widgets import Static
+from textual.worker import Worker, WorkerState
 
 logger = logging.getLogger(__name__)
 
@@ -53,7 +54,7 @@ def bitmap_text(pixels: NDArray[np.bool_], width: int, height: int) -> str:
 
 
 class BitmapPreview(Static):
-    """Shows a bitmap scaled to the widget's size."""
+    """Shows a bitmap scaled to the widget's size; the downsampling runs on a thread."""
 
     DEFAULT_CSS = """
     BitmapPreview { width: 1fr; height: 1fr; color: $accent; }
@@ -66,14 +67,23 @@ class BitmapPreview(Static):
     def show(self, pixels: NDArray[np.bool_] | None) -> None:
         """Show ``pixels`` (``None``: no bitmap)."""
         self._pixels = pixels
-        self._render_now()
+        self._render_soon()
 
     def on_resize(self) -> None:
-        self._render_now()
+        self._render_soon()
 
-    def _render_now(self) -> None:
+    def _render_soon(self) -> None:
         if self._pixels is None:
             self.update("(no bitmap)")
             return
+        pixels = self._pixels
         w, h = max(self.size.width, 10), max(self.size.height, 4)
-        self.update(bitmap_text(self._pixels, w, h))
+
+        def work() -> str:
+            return bitmap_text(pixels, w, h)
+
+        self.run_worker(work, thread=True, exclusive=True, group="bitmap", exit_on_error=False)
+
+    def on_worker_state_changed(self, event: Worker.StateChanged) -> None:
+        if event.worker.group == "bitmap" and event.state == WorkerState.SUCCESS:
+            self.update(str(event.worker.result))
