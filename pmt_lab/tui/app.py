@@ -104,7 +104,8 @@ class PmtLabApp(App[None]):
         Binding("f8", "abort_run", "Abort run", show=False, priority=True),
         Binding("f", "fast_forward", "Speed", show=False),
         Binding("ctrl+t", "toggle_dark", "Theme", show=False),
-        Binding("q", "quit", "Quit"),
+        Binding("q", "request_quit", "Quit"),
+        Binding("ctrl+q", "request_quit", "Quit", show=False, priority=True),
     ]
 
     uv: reactive[str] = reactive("")
@@ -130,7 +131,6 @@ class PmtLabApp(App[None]):
         self._station_closing = asyncio.Event()
         self._station_open = asyncio.Event()
         self._progress_pending = False
-        self._speed_index = 0
 
     # -- station lifetime -------------------------------------------------------------
 
@@ -176,7 +176,8 @@ class PmtLabApp(App[None]):
         if station_workers:
             await self.workers.wait_for_complete(station_workers)
 
-    async def action_quit(self) -> None:
+    @work(group="quit", exclusive=True, exit_on_error=False)
+    async def action_request_quit(self) -> None:
         """Quit; an active run is aborted (devices safe) after a confirmation."""
         if self.active_run is not None and self.active_run.status not in FINISHED:
             sure = await self.push_screen_wait(
@@ -435,8 +436,9 @@ class PmtLabApp(App[None]):
         if not speeds or clock is None or not hasattr(clock, "set_speed"):
             self.notify("the clock's speed is fixed on this station")
             return
-        self._speed_index = (self._speed_index + 1) % len(speeds)
-        clock.set_speed(speeds[self._speed_index])
+        current = getattr(clock, "speed", speeds[0])
+        faster = [s for s in speeds if s > current]
+        clock.set_speed(faster[0] if faster else speeds[0])
         self.station_revision += 1
 
     def speed_label(self) -> str:

@@ -34,7 +34,10 @@ def parse_number(text: str) -> float:
     cleaned = text.strip().replace(",", ".")
     if not cleaned:
         raise ValueError("type a number")
-    value = float(cleaned)
+    try:
+        value = float(cleaned)
+    except ValueError:
+        raise ValueError(f"{text.strip()!r} is not a number") from None
     if not math.isfinite(value):
         raise ValueError(f"{text!r} is not a finite number")
     return value

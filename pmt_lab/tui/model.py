@@ -127,6 +127,8 @@ class RunModel:
             self.lamp_uv = True
         elif kind in ("lamp.off", "devices.safe"):
             self.lamp_uv = False
+        if kind in ("operator.confirmed", "operator.chose", "operator.entered", "measurement"):
+            self.prompt = ""
         if kind in ("step.fault", "run.aborted", "run.scrapped", "run.completed", "run.paused"):
             what = payload.get("error") or payload.get("reason") or ""
             self.log.append(f"{kind} {step or ''} {what}".strip())

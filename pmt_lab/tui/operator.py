@@ -92,8 +92,12 @@ class TuiOperator:
         return request.check(float(value))
 
     async def choose(self, request: Choice) -> str:
-        """Ask for one of the options."""
-        return str(await self._ask(request.key, ChoiceDialog(request)))
+        """Ask for one of the options; a choice cannot be put off (Esc asks again)."""
+        while True:
+            try:
+                return str(await self._ask(request.key, ChoiceDialog(request)))
+            except OperatorDeclined:
+                self.app.notify("choose one of the options (F8 aborts the run)")
 
     async def enter_text(self, request: TextRequest) -> str:
         """Ask for a short text."""
