@@ -84,7 +84,11 @@ class _Dialog(ModalScreen[T | None]):
 class ConfirmDialog(_Dialog[bool]):
     """Do something, then confirm (Enter); Esc: not now."""
 
-    BINDINGS = [Binding("enter", "confirm", "Done", priority=True)]
+    BINDINGS = [
+        Binding("enter", "confirm", "Done", priority=True),
+        # A confirmation has no text field: the simulated clock's speed key works here too.
+        Binding("f", "app.fast_forward", "Speed", show=False),
+    ]
 
     def __init__(self, request: Confirmation, hazard: bool = False) -> None:
         super().__init__("Confirm", request.text, key=request.key)
