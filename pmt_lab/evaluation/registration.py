@@ -6,10 +6,13 @@ Rigid alignment of a scan to its target, as the paper does it.
 Principal-axis frames of both surfaces give four proper-rotation starting poses (the
 sign ambiguity of the axes, with det = +1: never a reflection, never a scale); rigid
 point-to-point ICP runs from each to convergence on a fixed-seed subsample of scan
-vertices; the converged pose with the lowest mean point-to-surface distance over *all*
-scan vertices wins and is polished by a damped Gauss-Newton step on the point-to-surface
-distance. An independent global search (scipy's differential evolution over the six pose
-parameters) checks the result on request.
+vertices; the converged pose with the lowest mean point-to-surface distance wins and is
+polished by a damped Gauss-Newton step on the point-to-surface distance. The ranking uses
+the exact distances of a fixed-seed 40 k-vertex subsample (every vertex of a smaller
+scan), with a tie rule for symmetric targets and an all-vertex fallback where the
+subsample cannot separate two hypotheses (`score_hypotheses`); only the final pose is
+queried on every vertex. An independent global search (scipy's differential evolution
+over the six pose parameters) checks the result on request.
 
 Poses map scan coordinates onto target coordinates: ``x_target = R @ x_scan + t``.
 This module never reads files and never changes the meshes it is given.
@@ -385,17 +388,22 @@ class Hypothesis:
     icp : IcpRun
       The ICP run from this hypothesis' principal-axis pose.
     score_mm : float
-      Mean point-to-surface distance of *all* scan vertices at the converged pose, mm; or,
-      when ``score_is_lower_bound``, a proven lower bound of it.
+      Exact mean point-to-surface distance at the converged pose over ``score_points``
+      scan vertices (the fixed-seed scoring subsample of `tol.score_subsample`, or every
+      vertex), mm; or, when ``score_is_lower_bound``, a proven lower bound of it.
     score_is_lower_bound : bool
       True when the hypothesis was shown to lose by a lower bound alone (the exact mean
       was not needed to rank it).
+    score_points : int
+      How many scan vertices the score covers (all of them for a small scan, and for
+      hypotheses the subsample could not separate; see `score_hypotheses`).
     """
 
     signs: tuple[float, float, float]
     icp: IcpRun
     score_mm: float
     score_is_lower_bound: bool
+    score_points: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         """Plain-JSON form."""
@@ -407,6 +415,7 @@ class Hypothesis:
             "subsample_mean_mm": self.icp.mean_distance_mm,
             "score_mm": self.score_mm,
             "score_is_lower_bound": self.score_is_lower_bound,
+            "score_points": self.score_points,
             "pose": self.icp.pose.as_dict(),
         }
 
@@ -463,6 +472,108 @@ def subsample(n: int, size: int, seed: int) -> NDArray[np.int64]:
     return np.sort(rng.choice(n, size=size, replace=False)).astype(np.int64)
 
 
+def score_hypotheses(
+    scan_vertices: NDArray[np.float64],
+    poses: list[Pose],
+    index: TriangleIndex,
+    score_ids: NDArray[np.int64],
+    probe_ids: NDArray[np.int64],
+    order: list[int] | None = None,
+) -> tuple[list[tuple[float, bool, int]], int, dict[int, ClosestPoints]]:
+    """Rank candidate poses by their mean point-to-surface distance.
+
+    The score of a pose is the exact mean distance of the scan vertices ``score_ids``
+    (a fixed-seed subsample, or every vertex). Candidates are visited in ``order``; once
+    one has been scored, a later one is first bounded from the small ``probe_ids``
+    subsample by the triangle inequality (a rigid motion keeps the distance ``rho`` from
+    a scoring vertex to its nearest probe vertex, so ``d(vertex) >= d(probe) - rho``)
+    and not scored if that lower bound already exceeds the best score.
+
+    The winner is the lowest score. Rules that make the subsample ranking agree with
+    the ranking over every vertex:
+
+    * **tie**: scores within ``tol.hypothesis_tie_fraction`` of the best are equally
+      good poses (a symmetry of the target); of those, the first candidate (in
+      `SIGN_HYPOTHESES` order) wins, so that the choice does not hang on rounding;
+    * **ambiguous**: a larger difference that is below ``tol.hypothesis_ambiguity_z``
+      standard errors of the paired per-vertex difference is not trusted: the best and
+      every such candidate are scored again on *every* vertex, and that decides.
+
+    Parameters
+    ----------
+    scan_vertices : (n, 3) float
+      Scan vertices, scan coordinates, mm.
+    poses : list of Pose
+      Candidate poses, scan -> target.
+    index : TriangleIndex
+      Target mesh.
+    score_ids, probe_ids : (k,) int
+      Scoring subsample and lower-bound probe (indices into ``scan_vertices``).
+    order : list of int, optional
+      Visiting order (best guess first); default the given order.
+
+    Returns
+    -------
+    scores : list of (score_mm, is_lower_bound, vertices)
+      Per candidate: the score (or its lower bound) and how many vertices it covers.
+    winner : int
+      Index of the winning candidate.
+    found : dict of int -> ClosestPoints
+      Every all-vertex query that was computed, by candidate.
+    """
+    sv = scan_vertices
+    n = len(sv)
+    points = sv[score_ids]
+    m = len(points)
+    use_probe = len(probe_ids) < m
+    if use_probe:
+        rho_, nearest_ = cKDTree(sv[probe_ids]).query(points, k=1, workers=-1)
+        rho = np.asarray(rho_, dtype=np.float64)
+        nearest = np.asarray(nearest_, dtype=np.int64)
+    visit = list(range(len(poses))) if order is None else [int(i) for i in order]
+    scores: dict[int, tuple[float, bool, int]] = {}
+    distances: dict[int, NDArray[np.float64]] = {}
+    found: dict[int, ClosestPoints] = {}
+    best_score = np.inf
+    for i in visit:
+        if use_probe and np.isfinite(best_score):
+            probe = index.query(poses[i].apply(sv[probe_ids]))
+            bound = float(np.maximum(probe.distance[nearest] - rho, 0.0).mean())
+            if bound > best_score:
+                scores[i] = (bound, True, m)
+                continue
+        query = index.query(poses[i].apply(points))
+        score = float(query.distance.mean())
+        scores[i] = (score, False, m)
+        distances[i] = query.distance
+        if m == n:
+            found[i] = query
+        best_score = min(best_score, score)
+
+    def rank(ids: list[int]) -> int:
+        # Lowest score; among those tied with it, the first in candidate order.
+        best = min(scores[i][0] for i in ids)
+        return min(i for i in ids if scores[i][0] <= best * (1.0 + tol.hypothesis_tie_fraction))
+
+    winner = rank(list(distances))
+    if m < n:
+        ambiguous = []
+        for j in distances:
+            gap = scores[j][0] - scores[winner][0]
+            if j == winner or gap <= tol.hypothesis_tie_fraction * scores[winner][0]:
+                continue
+            spread = float(np.std(distances[j] - distances[winner])) / np.sqrt(m)
+            if gap <= tol.hypothesis_ambiguity_z * spread:
+                ambiguous.append(j)
+        if ambiguous:
+            logger.info("hypotheses %s are ambiguous on the subsample: scoring all", ambiguous)
+            for k in [winner, *ambiguous]:
+                found[k] = index.query(poses[k].apply(sv))
+                scores[k] = (float(found[k].distance.mean()), False, n)
+            winner = rank([winner, *ambiguous])
+    return [scores[i] for i in range(len(poses))], winner, found
+
+
 def register(
     scan_vertices: ArrayLike,
     scan_faces: ArrayLike,
@@ -472,6 +583,7 @@ def register(
     seed: int = 0,
     icp_points: int = tol.icp_subsample,
     refine_points: int = tol.refine_subsample,
+    score_points: int = tol.score_subsample,
 ) -> Registration:
     """Align a scan to its target: principal axes, four hypotheses, ICP, best of four.
 
@@ -489,8 +601,9 @@ def register(
       Prebuilt index of the target (built if not given).
     seed : int
       Seed of the ICP subsample.
-    icp_points, refine_points : int
-      Subsample sizes for the four ICP runs and for the polish of the winner.
+    icp_points, refine_points, score_points : int
+      Subsample sizes for the four ICP runs, for the polish of the winner and for
+      ranking the hypotheses (pass at least the vertex count to rank on every vertex).
 
     Returns
     -------
@@ -503,7 +616,8 @@ def register(
         index = TriangleIndex(tv, target_faces)
     cs, us, _ = principal_frame(sv, scan_faces)
     ct, ut, _ = principal_frame(tv, target_faces)
-    sample = sv[subsample(len(sv), icp_points, seed)]
+    sample_ids = subsample(len(sv), icp_points, seed)
+    sample = sv[sample_ids]
 
     coarse_runs: list[IcpRun] = []
     for signs in SIGN_HYPOTHESES:
@@ -536,56 +650,37 @@ def register(
         )
         runs.append(run)
 
-    # Score over all scan vertices, best subsample candidate first. A hypothesis whose
-    # *lower bound* already exceeds the best exact score cannot win and is not computed.
-    # The bound comes from a probe subsample by the triangle inequality: a rigid motion
-    # keeps the distance rho from each vertex to its nearest probe point, so
-    # d(vertex) >= d(probe) - rho; the probe assignment is computed once, in scan
-    # coordinates, for all four poses.
-    probe_ids = subsample(len(sv), min(len(sv), 20 * icp_points), seed + 2)
-    rho, nearest = cKDTree(sv[probe_ids]).query(sv, k=1, workers=-1)
-    rho = np.asarray(rho, dtype=np.float64)
-    nearest = np.asarray(nearest, dtype=np.int64)
-    order = np.argsort([r.mean_distance_mm for r in runs])
-    scores: dict[int, tuple[float, bool]] = {}
-    found: dict[int, ClosestPoints] = {}  # the full query of the best score so far
-    best_score = np.inf
-    for i in order:
-        probe = index.query(runs[i].pose.apply(sv[probe_ids]))
-        if len(probe_ids) == len(sv):  # the probe is every vertex: the score itself
-            exact = float(probe.distance.mean())
-            scores[int(i)] = (exact, False)
-            if exact < best_score:
-                best_score, found = exact, {int(i): probe}
-            continue
-        bound = float(np.maximum(probe.distance[nearest] - rho, 0.0).mean())
-        if bound > best_score:
-            scores[int(i)] = (bound, True)
-            continue
-        full = index.query(runs[i].pose.apply(sv))
-        exact = float(full.distance.mean())
-        scores[int(i)] = (exact, False)
-        if exact < best_score:
-            best_score, found = exact, {int(i): full}
-    winner = min(
-        (i for i in scores if not scores[i][1]),
-        key=lambda i: scores[i][0],
+    # Rank the hypotheses by the exact mean distance over a fixed-seed scoring subsample
+    # (every vertex if the scan is smaller), best ICP candidate first; see
+    # `score_hypotheses` for the lower-bound pruning, the tie rule and the exact fallback.
+    score_ids = subsample(len(sv), score_points, seed + 2)
+    order = [int(i) for i in np.argsort([r.mean_distance_mm for r in runs], kind="stable")]
+    scores, winner, found = score_hypotheses(
+        sv, [r.pose for r in runs], index, score_ids, sample_ids, order
     )
     hypotheses = tuple(
-        Hypothesis(SIGN_HYPOTHESES[i], runs[i], scores[i][0], scores[i][1])
-        for i in range(len(runs))
+        Hypothesis(SIGN_HYPOTHESES[i], runs[i], *scores[i]) for i in range(len(runs))
     )
     refine_sample = sv[subsample(len(sv), refine_points, seed + 1)]
     pose, refine_iterations, _, _ = refine_pose(
         refine_sample, index, runs[winner].pose, max_iterations=tol.final_refine_max_iterations
     )
-    polished = index.query(pose.apply(sv))
-    final = float(polished.distance.mean())
-    if final > scores[winner][0]:
-        # The polish lowers the RMS of its subsample; keep it only if the reported
-        # criterion (the mean over all vertices) agrees.
-        pose, final = runs[winner].pose, scores[winner][0]
+    # Keep the polish only if the ranking criterion agrees: the polish lowers the RMS of
+    # its own subsample, the winner was chosen by the mean over `score_ids` (or over every
+    # vertex, when the exact fallback ran for it).
+    winner_score, _, winner_points = scores[winner]
+    polished: ClosestPoints | None
+    if winner_points == len(sv):
+        polished = index.query(pose.apply(sv))
+        keep = float(polished.distance.mean()) <= winner_score
+    else:
+        keep = float(index.query(pose.apply(sv[score_ids])).distance.mean()) <= winner_score
+        polished = index.query(pose.apply(sv)) if keep else None
+    if not keep:
+        pose = runs[winner].pose
         polished = found[winner] if winner in found else index.query(pose.apply(sv))
+    assert polished is not None
+    final = float(polished.distance.mean())
     seconds = time.perf_counter() - began
     logger.info(
         "registered: hypothesis %d wins, mean %.4f mm after %d polish steps (%.2f s)",

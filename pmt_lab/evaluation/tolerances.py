@@ -42,6 +42,16 @@ class Tolerances:
     #: gets more steps than the four hypotheses: it is the pose that is reported).
     refine_subsample: int = 20000
     final_refine_max_iterations: int = 40
+    #: Hypotheses are ranked by their exact mean point-to-surface distance over this many
+    #: scan vertices (a fixed-seed subsample; all of them if fewer); only the final pose is
+    #: queried on every vertex (see `pmt_lab.evaluation.registration.register`).
+    score_subsample: int = 40000
+    #: Two hypotheses whose subsample scores differ by less than this fraction of the best
+    #: are a tie (a symmetry of the target: equally good poses); the first of them wins.
+    hypothesis_tie_fraction: float = 1e-4
+    #: A larger difference smaller than this many standard errors of the paired per-vertex
+    #: difference is ambiguous on the subsample: those hypotheses are scored on every vertex.
+    hypothesis_ambiguity_z: float = 4.0
     #: A scan whose bounding-box diagonal is below this (mm) is almost surely in metres.
     min_scan_diagonal: float = 1.0
     #: Scan / target diagonal ratio outside [1/r, r] is rejected as not this target.

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.spatial import Delaunay
@@ -18,9 +19,12 @@ from pmt_lab.evaluation.registration import (
     principal_frame,
     register,
     rotation_angle,
+    score_hypotheses,
+    subsample,
     surface_moments,
     verify_pose,
 )
+from pmt_lab.evaluation.tolerances import tol
 
 TRUE_POSE = Pose(
     Rotation.from_euler("xyz", [20.0, -35.0, 50.0], degrees=True).as_matrix(),
@@ -185,9 +189,106 @@ def test_pruned_hypotheses_are_bounded_correctly_on_a_dense_scan() -> None:
     assert not winner.score_is_lower_bound
     pruned = [h for h in reg.hypotheses if h.score_is_lower_bound]
     assert pruned  # the mirror-like starts are far off and never computed in full
+    score_ids = subsample(len(scan), tol.score_subsample, 2)
     for h in pruned:
-        exact = float(index.query(h.icp.pose.apply(scan)).distance.mean())
+        # A bound of the scoring subsample's exact mean (what the hypotheses are ranked by).
+        exact = float(index.query(h.icp.pose.apply(scan[score_ids])).distance.mean())
+        assert h.score_points == len(score_ids)
         assert h.score_mm <= exact + 1e-12
         assert h.score_mm > winner.score_mm
     rot_err, trans_err = _errors(reg.pose, TRUE_POSE.inverse(), scan)
     assert rot_err < 0.1 and trans_err < 0.01
+
+
+# --- the subsample ranking must not change the answer ----------------------------------
+
+_FAST: Backend = "igl" if igl_available() else "numpy"
+
+
+def _dense_cases() -> list[tuple[trimesh.Trimesh, trimesh.Trimesh]]:
+    return [
+        (
+            synthetic.asymmetric_patch(size=30.0, spacing=1.0),
+            synthetic.asymmetric_patch(size=30.0, spacing=0.13),
+        ),
+        (
+            synthetic.saddle(half_width=20.0, spacing=1.0),
+            synthetic.saddle(half_width=20.0, spacing=0.18),
+        ),
+        (synthetic.spherical_cap(spacing=0.8), synthetic.spherical_cap(spacing=0.16)),
+    ]
+
+
+@pytest.mark.parametrize("case", range(3), ids=["asymmetric", "saddle", "dome"])
+def test_subsample_ranking_agrees_with_the_all_vertex_ranking(case: int) -> None:
+    """On the built-in targets (the saddle and the dome are symmetric: tied hypotheses),
+    ranking on a subsample picks the hypothesis the all-vertex ranking picks, or one
+    tied with it, and the reported pose and mean deviation are the same."""
+    target, dense = _dense_cases()[case]
+    flat = np.array(dense.vertices)
+    flat[:, 2] *= 0.97  # a real shape error, so that ties are not at the noise floor
+    scan = _scan_of(
+        trimesh.Trimesh(flat, dense.faces, process=False), TRUE_POSE, noise=0.02, seed=8
+    )
+    # A quarter of the shipped subsample size on a 40-50 k-vertex scan: a stricter test
+    # of the same rule than 40 k of 1 M, at a test's cost.
+    points = tol.score_subsample // 4
+    assert len(scan) > 3 * points
+    index = TriangleIndex(target.vertices, target.faces, backend=_FAST)
+    args = (scan, dense.faces, target.vertices, target.faces)
+    fast = register(*args, index=index, score_points=points)
+    full = register(*args, index=index, score_points=len(scan))
+    assert all(h.score_points == len(scan) for h in full.hypotheses)
+    exact = {i: h.score_mm for i, h in enumerate(full.hypotheses) if not h.score_is_lower_bound}
+    best = min(exact.values())
+    if fast.winner != full.winner:
+        # Only a tie may be broken differently: both are equally good over all vertices.
+        assert exact[fast.winner] <= best * (1.0 + tol.hypothesis_tie_fraction)
+    else:
+        # The same winner is polished the same way: identical numbers.
+        assert fast.mean_distance_mm == full.mean_distance_mm
+        np.testing.assert_array_equal(fast.pose.rotation, full.pose.rotation)
+    assert fast.mean_distance_mm == pytest.approx(
+        full.mean_distance_mm, rel=tol.hypothesis_tie_fraction
+    )
+    assert fast.closest is not None
+    np.testing.assert_allclose(
+        fast.closest.distance, index.query(fast.pose.apply(scan)).distance, rtol=0, atol=1e-12
+    )
+
+
+def test_tied_poses_go_to_the_first_hypothesis_whatever_the_visiting_order() -> None:
+    target = synthetic.spherical_cap(spacing=1.0)
+    index = TriangleIndex(target.vertices, target.faces)
+    scan = _scan_of(target, Pose.identity(), noise=0.02, seed=9)
+    # A quarter turn about the dome's axis is (up to the triangulation) a symmetry.
+    turn = Pose(Rotation.from_euler("z", 90.0, degrees=True).as_matrix(), np.zeros(3))
+    poses = [Pose.identity(), turn, Pose.identity()]
+    ids = np.arange(len(scan))
+    probe = subsample(len(scan), 50, 0)
+    for order in ([0, 1, 2], [2, 1, 0], [1, 2, 0]):
+        scores, winner, _ = score_hypotheses(scan, poses, index, ids, probe, order)
+        assert winner == 0, (order, scores)
+        assert scores[0][0] == scores[2][0]
+
+
+def test_a_difference_the_subsample_cannot_resolve_is_scored_on_every_vertex() -> None:
+    """Two poses 2 µm apart: a 50-vertex subsample cannot tell them apart (the exact
+    fallback must run and pick the true pose); a large subsample can (no fallback)."""
+    target = synthetic.asymmetric_patch(size=30.0, spacing=0.5)
+    index = TriangleIndex(target.vertices, target.faces)
+    scan = _scan_of(target, Pose.identity(), noise=0.02, seed=10)
+    shifted = Pose(np.eye(3), np.array([0.0, 0.0, 0.002]))
+    probe = subsample(len(scan), 20, 0)
+    every = [float(index.query(p.apply(scan)).distance.mean()) for p in (shifted, Pose.identity())]
+    assert every[1] < every[0] * (1.0 - 2 * tol.hypothesis_tie_fraction)  # not a tie
+    small = subsample(len(scan), 50, 1)
+    scores, winner, found = score_hypotheses(scan, [shifted, Pose.identity()], index, small, probe)
+    assert winner == 1
+    assert [s[2] for s in scores] == [len(scan), len(scan)]
+    assert [s[0] for s in scores] == every
+    assert set(found) == {0, 1}
+    scores, winner, found = score_hypotheses(
+        scan, [shifted, Pose.identity()], index, np.arange(len(scan)), probe
+    )
+    assert winner == 1 and [s[0] for s in scores] == every
