@@ -103,7 +103,12 @@ def load_mesh(path: str | Path, role: str = "scan") -> trimesh.Trimesh:
     if p.stat().st_size == 0:
         raise BadInputError(f"{role} file {p} is empty (0 bytes)")
     try:
-        loaded = trimesh.load(str(p), file_type=suffix[1:], force="mesh", process=False)
+        fast = _load_ply_triangles(p) if suffix == ".ply" else None
+        loaded = (
+            fast
+            if fast is not None
+            else trimesh.load(str(p), file_type=suffix[1:], force="mesh", process=False)
+        )
     except Exception as exc:  # trimesh raises many types for corrupt files
         raise BadInputError(
             f"{role} file {p} is not a readable {suffix[1:].upper()} mesh: {exc}"
@@ -117,6 +122,50 @@ def load_mesh(path: str | Path, role: str = "scan") -> trimesh.Trimesh:
         "read %s %s: %d vertices, %d faces", role, p, len(loaded.vertices), len(loaded.faces)
     )
     return loaded
+
+
+def _load_ply_triangles(path: Path) -> trimesh.Trimesh | None:
+    """A triangle-only PLY straight from trimesh's parser, or None for anything else.
+
+    ``trimesh.load`` builds a scene, copies it into one mesh and hashes its arrays: on a
+    1 M-vertex scan that is 40 times the parse itself. The vertices and faces are the
+    same; anything unusual (no faces, quads, polygons) goes the general way.
+    """
+    with path.open("rb") as fh:
+        kwargs = trimesh.exchange.ply.load_ply(fh)
+    v = kwargs.get("vertices")
+    f = kwargs.get("faces")
+    if not isinstance(v, np.ndarray) or not isinstance(f, np.ndarray):
+        return None
+    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+        return None
+    return trimesh.Trimesh(vertices=v, faces=f, process=False, validate=False)
+
+
+def _merged(
+    vertices: NDArray[np.float64], faces: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
+    """Coincident vertices merged exactly as ``trimesh.Trimesh.merge_vertices`` does.
+
+    trimesh groups vertices by their coordinates rounded to ``trimesh.tol.merge``. When
+    every vertex is referenced and no two rounded rows are equal (an indexed PLY or OBJ)
+    the merge changes nothing, which a hash of the rounded rows shows in one sort
+    (distinct hashes mean distinct rows; any equal hash takes trimesh's own path).
+    """
+    digits = trimesh.util.decimal_to_digits(trimesh.tol.merge)
+    referenced = np.zeros(len(vertices), dtype=bool)
+    referenced[faces] = True
+    if referenced.all():
+        rows = (vertices * (10**digits)).round().astype(np.int64)
+        with np.errstate(over="ignore"):
+            key = rows[:, 0] * np.int64(0x9E3779B97F4A7C15 - (1 << 64)) + rows[:, 1]
+            key = key * np.int64(0x632BE59BD9B4E019) + rows[:, 2]
+        key.sort()
+        if not (key[1:] == key[:-1]).any():
+            return vertices, faces
+    work = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
+    work.merge_vertices(merge_tex=True, merge_norm=True)
+    return np.asarray(work.vertices, dtype=np.float64), np.asarray(work.faces, dtype=np.int64)
 
 
 def clean_mesh(
@@ -150,8 +199,10 @@ def clean_mesh(
     BadInputError
       Empty mesh, NaN or infinite coordinates, nothing left after cleaning.
     """
-    vertices = np.asanyarray(mesh.vertices, dtype=np.float64)
-    faces = np.asanyarray(mesh.faces, dtype=np.int64)
+    # Plain arrays: arithmetic on trimesh's TrackedArray re-hashes and is several times
+    # slower on a 1 M-vertex scan.
+    vertices = np.asarray(mesh.vertices, dtype=np.float64).view(np.ndarray)
+    faces = np.asarray(mesh.faces, dtype=np.int64).view(np.ndarray)
     if len(vertices) == 0 or len(faces) == 0:
         raise BadInputError(
             f"{role} {source} is empty: {len(vertices)} vertices, {len(faces)} faces"
@@ -166,10 +217,7 @@ def clean_mesh(
             f"{role} {source}: {int(bad.sum())} of {len(vertices)} vertices have NaN or "
             "infinite coordinates; re-export the mesh from the scanner software"
         )
-    work = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
-    work.merge_vertices(merge_tex=True, merge_norm=True)
-    v = np.asarray(work.vertices, dtype=np.float64)
-    f = np.asarray(work.faces, dtype=np.int64)
+    v, f = _merged(vertices, faces)
 
     repeated = (f[:, 0] == f[:, 1]) | (f[:, 1] == f[:, 2]) | (f[:, 0] == f[:, 2])
     area = 0.5 * np.linalg.norm(np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]]), axis=1)

@@ -83,6 +83,9 @@ class EvaluationResult:
     timings : dict of str -> float
       Wall time per stage (``import``, ``register``, ``verify``, ``deviation``,
       ``shells``), s.
+    cpu_timings : dict of str -> float
+      CPU time of the process per stage (all threads), s; on a shared machine the
+      steadier figure (not in `as_dict`, which stays the CLI's JSON).
     """
 
     scan: ImportReport
@@ -100,6 +103,7 @@ class EvaluationResult:
     shells: tuple[Shell, ...]
     seconds: float
     timings: dict[str, float] = field(default_factory=dict)
+    cpu_timings: dict[str, float] = field(default_factory=dict)
 
     @property
     def diagonal_mm(self) -> float:
@@ -200,13 +204,16 @@ def evaluate(
     """
     began = time.perf_counter()
     timings: dict[str, float] = {}
+    cpu_timings: dict[str, float] = {}
     mark = began
+    cpu_mark = time.process_time()
 
     def lap(name: str) -> None:
-        nonlocal mark
-        now = time.perf_counter()
+        nonlocal mark, cpu_mark
+        now, cpu_now = time.perf_counter(), time.process_time()
         timings[name] = now - mark
-        mark = now
+        cpu_timings[name] = cpu_now - cpu_mark
+        mark, cpu_mark = now, cpu_now
 
     scan_mesh, scan_report = prepare(scan, "scan")
     target_mesh, target_report = prepare(target, "target")
@@ -285,4 +292,5 @@ def evaluate(
         shells=shells,
         seconds=seconds,
         timings=timings,
+        cpu_timings=cpu_timings,
     )

@@ -130,3 +130,44 @@ def test_scan_of_something_else_entirely() -> None:
         evaluate(ball, dome, backend="numpy")
     result = evaluate(ball, dome, backend="numpy", allow_mismatch=True)
     assert result.stats.mean_pct > 10.0
+
+
+def _trimesh_clean_reference(mesh: trimesh.Trimesh) -> tuple[np.ndarray, np.ndarray]:
+    """trimesh's own merge, as the importer did it before its no-op shortcut."""
+    work = trimesh.Trimesh(
+        vertices=np.asarray(mesh.vertices), faces=np.asarray(mesh.faces), process=False
+    )
+    work.merge_vertices(merge_tex=True, merge_norm=True)
+    return np.asarray(work.vertices), np.asarray(work.faces)
+
+
+@pytest.mark.parametrize("suffix", [".ply", ".stl", ".obj"])
+def test_fast_import_paths_give_what_trimesh_gives(tmp_path: Path, suffix: str) -> None:
+    """The direct PLY parse and the merge shortcut change nothing: the same arrays as
+    ``trimesh.load`` plus ``merge_vertices``, for indexed (PLY, OBJ) and unindexed (STL)
+    files, and for a PLY with duplicated and unreferenced vertices."""
+    dome = synthetic.spherical_cap(spacing=1.5)
+    path = _write(dome, tmp_path / f"dome{suffix}")
+    raw = load_mesh(path)
+    slow = trimesh.load(str(path), file_type=suffix[1:], force="mesh", process=False)
+    assert isinstance(slow, trimesh.Trimesh)
+    np.testing.assert_array_equal(np.asarray(raw.vertices), np.asarray(slow.vertices))
+    np.testing.assert_array_equal(np.asarray(raw.faces), np.asarray(slow.faces))
+    ref_v, ref_f = _trimesh_clean_reference(slow)
+    cleaned, _ = clean_mesh(raw)
+    np.testing.assert_array_equal(np.asarray(cleaned.vertices), ref_v)
+    np.testing.assert_array_equal(np.asarray(cleaned.faces), ref_f)
+
+
+def test_merge_shortcut_defers_to_trimesh_for_duplicates_and_unreferenced() -> None:
+    dome = synthetic.spherical_cap(spacing=1.5)
+    v = np.vstack([dome.vertices, dome.vertices[:5] + 1e-12, [[99.0, 99.0, 99.0]]])
+    f = np.array(dome.faces)
+    f[:5, 0] = len(dome.vertices) + np.arange(5)  # near-duplicates in use, one unused
+    mesh = trimesh.Trimesh(v, f, process=False)
+    ref_v, ref_f = _trimesh_clean_reference(mesh)
+    assert len(ref_v) < len(v) - 1
+    cleaned, report = clean_mesh(mesh)
+    np.testing.assert_array_equal(np.asarray(cleaned.vertices), ref_v)
+    np.testing.assert_array_equal(np.asarray(cleaned.faces), ref_f)
+    assert report.vertices == len(dome.vertices)
