@@ -1,13 +1,19 @@
 """Shape evaluation: a 1 M-vertex scan against a 50 k-face target, end to end.
 
-Prints the wall time of each stage and of the whole evaluation with the pure
-numpy/scipy closest-point backend and, side by side in the same run, with the compiled
-peer (libigl's AABB tree) when it is installed, plus both backends' closest-point time
-alone. Goal (issue 7): the whole evaluation in ≤ 10 s on 2 cores.
+Prints the wall and CPU time of each stage and of the whole evaluation with the compiled
+closest-point backend (libigl's AABB tree) when it is installed, and, side by side in the
+same run, both backends' exact closest-point time alone; the pure numpy/scipy backend's
+end-to-end run only with ``PMT_BENCH_NUMPY=1`` (it takes minutes). Then the hypothesis
+ranking before/after: every hypothesis scored on all vertices (``score_points`` = all,
+the old rule) against the 40 k scoring subsample, alternating, with the mean each gives;
+and the simulated scanner's default-resolution scan of the same dome (about 270 k
+vertices, binary STL) end to end. Goal (issue 7): the whole evaluation in ≤ 10 s on 2
+cores. The machine is shared: CPU time is the steadier figure.
 """
 
 from __future__ import annotations
 
+import os
 import tempfile
 import time
 from pathlib import Path
@@ -20,7 +26,8 @@ from pmt_lab.evaluation import evaluate, synthetic
 from pmt_lab.evaluation.closest import TriangleIndex, igl_available
 from pmt_lab.evaluation.maps import write_outputs
 from pmt_lab.evaluation.meshes import clean_mesh, load_mesh
-from pmt_lab.evaluation.registration import Pose
+from pmt_lab.evaluation.registration import Pose, register
+from pmt_lab.simulators.scanner import scan_surface, write_stl
 
 #: A dome with a ~60 mm bounding-box diagonal (the paper's size), about 50 k faces.
 BASE, HEIGHT = 20.8, 9.0
@@ -45,6 +52,21 @@ def _scan(target: trimesh.Trimesh, vertices: int = 1_000_000) -> trimesh.Trimesh
     return trimesh.Trimesh(pose.apply(v), dense.faces, process=False)
 
 
+def _timed_evaluate(
+    rows: list[tuple[str, float, str]], label: str, scan: Path, target: Path, backend: str
+) -> object:
+    c0, t0 = time.process_time(), time.perf_counter()
+    result = evaluate(scan, target, backend=backend)  # type: ignore[arg-type]
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    for stage, seconds in result.timings.items():
+        rows.append((f"[{label}] stage: {stage} (wall)", seconds, "s"))
+        rows.append((f"[{label}] stage: {stage} (CPU)", result.cpu_timings[stage], "s"))
+    rows.append((f"[{label}] evaluate() end to end, from files (wall)", wall, "s"))
+    rows.append((f"[{label}] evaluate() end to end, from files (CPU)", cpu, "s"))
+    rows.append((f"[{label}] mean deviation", result.stats.mean_mm, "mm"))
+    return result
+
+
 def main() -> list[tuple[str, float, str]]:
     """Run the benchmark; rows of (what, value, unit)."""
     rows: list[tuple[str, float, str]] = []
@@ -62,18 +84,22 @@ def main() -> list[tuple[str, float, str]]:
         clean_mesh(load_mesh(scan_path))
         rows.append(("load + clean scan (binary PLY)", time.perf_counter() - t0, "s"))
 
-        backends = [*(["igl"] if igl_available() else []), "numpy"]
+        backends = ["igl"] if igl_available() else []
+        if not backends or os.environ.get("PMT_BENCH_NUMPY"):
+            backends.append("numpy")
         points = np.asarray(scan.vertices, dtype=np.float64)
+        result = None
         for backend in backends:
-            t0 = time.perf_counter()
-            result = evaluate(scan_path, target_path, backend=backend)  # type: ignore[arg-type]
-            total = time.perf_counter() - t0
-            for stage, seconds in result.timings.items():
-                rows.append((f"[{backend}] stage: {stage}", seconds, "s"))
-            rows.append((f"[{backend}] evaluate() end to end, from files", total, "s"))
-            rows.append((f"[{backend}] mean deviation", result.stats.mean_mm, "mm"))
+            result = _timed_evaluate(rows, backend, scan_path, target_path, backend)
+            t2 = time.perf_counter()
+            write_outputs(result, Path(tmp) / f"out-{backend}")  # type: ignore[arg-type]
+            rows.append(
+                (f"[{backend}] write PLY + PNG maps + plots", time.perf_counter() - t2, "s")
+            )
+        assert result is not None
+        moved = result.registration.pose.apply(points)  # type: ignore[attr-defined]
+        for backend in ["igl"] if igl_available() else []:
             index = TriangleIndex(target.vertices, target.faces, backend=backend)  # type: ignore[arg-type]
-            moved = result.registration.pose.apply(points)
             t1 = time.perf_counter()
             index.query(moved)
             rows.append(
@@ -83,16 +109,39 @@ def main() -> list[tuple[str, float, str]]:
                     "s",
                 )
             )
-            t2 = time.perf_counter()
-            write_outputs(result, Path(tmp) / f"out-{backend}")
-            rows.append(
-                (f"[{backend}] write PLY + PNG maps + plots", time.perf_counter() - t2, "s")
-            )
+        index = TriangleIndex(target.vertices, target.faces, backend="numpy")
+        t1 = time.perf_counter()
+        index.query(moved)
+        rows.append(
+            ("[numpy] exact closest point alone, 1 M points", time.perf_counter() - t1, "s")
+        )
         if not igl_available():
             rows.append(("compiled peer (libigl) not installed", float("nan"), ""))
+
+        # Hypothesis ranking before (all vertices) / after (scoring subsample), alternating.
+        sv, sf = np.asarray(scan.vertices), np.asarray(scan.faces)
+        tv, tf = np.asarray(target.vertices), np.asarray(target.faces)
+        index = TriangleIndex(tv, tf)
+        for rep in range(2):
+            for label, score_points in (("before: all vertices", len(sv)), ("after: 40 k", None)):
+                kwargs = {} if score_points is None else {"score_points": score_points}
+                c0, t0 = time.process_time(), time.perf_counter()
+                reg = register(sv, sf, tv, tf, index=index, **kwargs)
+                wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+                tag = f"[register, ranking {label}, run {rep + 1}]"
+                rows.append((f"{tag} wall", wall, "s"))
+                rows.append((f"{tag} CPU", cpu, "s"))
+                rows.append((f"{tag} mean", reg.mean_distance_mm, "mm"))
+
+        # The simulated scanner's default-resolution scan of the same dome, as STL.
+        scanned = scan_surface(tv, tf, seed=0)
+        stl = Path(tmp) / "scanner.stl"
+        write_stl(scanned, stl)
+        rows.append(("[scanner STL] scan vertices", float(len(scanned.vertices)), ""))
+        _timed_evaluate(rows, "scanner STL", stl, target_path, "auto")
     return rows
 
 
 if __name__ == "__main__":
     for what, value, unit in main():
-        print(f"{what:<52} {value:>12.4g} {unit}")
+        print(f"{what:<60} {value:>12.4g} {unit}")
