@@ -182,7 +182,8 @@ class ScriptedTechnician:
 
         assert self.scan_folder is not None, "this dry run has no scanner"
         shape = await self._dried_shape()
-        path = self.scan_folder / f"scan-seed{self.seed}.stl"
+        stamp = self.station.clock.now().strftime("%Y%m%d-%H%M%S")
+        path = self.scan_folder / f"scan-{stamp}-seed{self.seed}.stl"
         written, _ = await asyncio.to_thread(
             scan_film, shape.vertices, shape.faces, path, seed=self.seed
         )

@@ -13,6 +13,7 @@ import contextlib
 import logging
 import sys
 from collections.abc import AsyncIterator
+from pathlib import Path
 from typing import Any
 
 from pmt_lab.clock import ScaledClock, SystemClock
@@ -21,7 +22,7 @@ from pmt_lab.config import Settings
 from pmt_lab.db import Database, open_database
 from pmt_lab.db.repository import Actor
 from pmt_lab.errors import BadInputError
-from pmt_lab.protocols.operator import Confirmation
+from pmt_lab.protocols.operator import Confirmation, TextRequest
 from pmt_lab.protocols.recorder import RunState
 from pmt_lab.station import Station, StationEvaluator, open_real_station, simulated_station
 
@@ -67,15 +68,21 @@ class SimulatedHands:
     simulator, and so on. The technician still types every measurement.
     """
 
-    def __init__(self, station: Station, seed: int) -> None:
+    def __init__(self, station: Station, seed: int, scan_folder: Path | None = None) -> None:
         from pmt_lab.dryrun import ScriptedTechnician
 
-        self.technician = ScriptedTechnician(station, seed)
+        self.technician = ScriptedTechnician(station, seed, scan_folder=scan_folder)
         self.script = self.technician.operator()
 
     async def confirmed(self, request: Confirmation) -> None:
         """Act out the confirmed request on the simulators."""
         await self.script.confirm(request)
+
+    async def suggested_text(self, request: TextRequest) -> str | None:
+        """At the scan prompt: morph the film the printer exposed, scan it, offer the STL."""
+        if request.key != "scan/file" or self.technician.scan_folder is None:
+            return None
+        return await self.technician.scan(request)
 
     def resumed(self, state: RunState) -> None:
         """A resumed run: the film has been in the monomer since its checkpoint."""
@@ -110,7 +117,9 @@ def build_context(
             actor,
             open_sim,
             simulated=True,
-            hands=lambda station: SimulatedHands(station, seed),
+            hands=lambda station: SimulatedHands(
+                station, seed, settings.database.data_dir / "simulated-scans"
+            ),
             evaluator_for=evaluator_for,
             caliper=lambda station: station.bench.caliper if station.bench else None,
             speeds=tuple(sorted({speed, *SIM_SPEEDS})),

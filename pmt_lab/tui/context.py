@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING, Protocol
 from pmt_lab.db import Database
 from pmt_lab.db.repository import Actor
 from pmt_lab.protocols.engine import ProtocolDefinition
-from pmt_lab.protocols.operator import Confirmation
+from pmt_lab.protocols.operator import Confirmation, TextRequest
 from pmt_lab.protocols.pmt import PMT_PROTOCOL, PMTParameters
 from pmt_lab.protocols.pmt_devices import ScanEvaluator
 from pmt_lab.protocols.recorder import RunState
@@ -41,6 +41,11 @@ class BenchHands(Protocol):
 
     def resumed(self, state: RunState) -> None:
         """Rebuild the bench's physical state from a resumed run's checkpoints."""
+        ...
+
+    async def suggested_text(self, request: TextRequest) -> str | None:
+        """What the bench offers as the answer to a text prompt (the scan it exported),
+        or None; the technician can still type something else."""
         ...
 
 

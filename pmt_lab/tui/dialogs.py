@@ -197,13 +197,13 @@ class InputDialog(_Dialog[str]):
 class TextDialog(InputDialog):
     """A short text the protocol asks for (a reason, a file path)."""
 
-    def __init__(self, request: TextRequest) -> None:
+    def __init__(self, request: TextRequest, value: str = "") -> None:
         def check(text: str) -> str | None:
             if len(text.strip()) < request.min_length:
                 return f"at least {request.min_length} characters, please"
             return None
 
-        super().__init__("Enter text", request.text, key=request.key, validate=check)
+        super().__init__("Enter text", request.text, key=request.key, validate=check, value=value)
 
 
 class MeasureDialog(_Dialog[float]):

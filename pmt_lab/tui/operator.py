@@ -100,5 +100,6 @@ class TuiOperator:
                 self.app.notify("choose one of the options (F8 aborts the run)")
 
     async def enter_text(self, request: TextRequest) -> str:
-        """Ask for a short text."""
-        return str(await self._ask(request.key, TextDialog(request)))
+        """Ask for a short text; a simulated bench may offer one (its scan's path)."""
+        offered = await self.hands.suggested_text(request) if self.hands is not None else None
+        return str(await self._ask(request.key, TextDialog(request, offered or "")))
