@@ -332,6 +332,7 @@ class ProtocolRun:
         self._pause_requested = False
         self._task: asyncio.Task[str] | None = None
         self._abort_reason: str | None = None
+        self._stop_reason: str | None = None
 
     # -- construction -------------------------------------------------------------------
 
@@ -479,6 +480,15 @@ class ProtocolRun:
         if self._task is not None and not self._task.done():
             self._task.cancel()
 
+    def stop(self, reason: str = "the station program was closed") -> None:
+        """Stop the run without ending it: devices go to their safe state and the run stays
+        resumable (as after a killed process); an interrupted exposure or post-cure is
+        decided by the operator on resume, never repeated silently."""
+        self._stop_reason = reason
+        self._resume.set()
+        if self._task is not None and not self._task.done():
+            self._task.cancel()
+
     async def pause_point(self) -> None:
         """Pause here if a pause was asked for (not inside an unpausable phase)."""
         if self._abort_reason is not None:
@@ -584,14 +594,16 @@ class ProtocolRun:
                 if self.state.step(step.name).status in ("done", "skipped"):
                     continue
                 await self._run_step(step)
-        except (RunAborted, asyncio.CancelledError) as exc:
-            reason = self._abort_reason or str(exc) or "aborted"
-            await self._safe("abort")
-            self.state.message = reason
-            await self.commit(
-                status="aborted", events=[EventRecord("run.aborted", {"reason": reason})]
-            )
-            return "aborted"
+        except asyncio.CancelledError:
+            if self._stop_reason is None or self._abort_reason is not None:
+                return await self._aborted(self._abort_reason or "aborted")
+            return await self._stopped(self._stop_reason)
+        except OperatorDeclined as exc:
+            # a decision only the operator can make (retry or abort, repeat or scrap) was
+            # put off: nothing goes on, and nothing is decided for them
+            return await self._stopped(f"decision put off ({exc})")
+        except RunAborted as exc:
+            return await self._aborted(self._abort_reason or str(exc) or "aborted")
         except RunScrapped as exc:
             await self._safe("scrap")
             self.state.message = str(exc)
@@ -605,6 +617,18 @@ class ProtocolRun:
         self.state.message = ""
         await self.commit(status="completed", events=[EventRecord("run.completed")])
         return "completed"
+
+    async def _stopped(self, reason: str) -> str:
+        await self._safe("stop")
+        self.state.message = f"stopped: {reason}; resume to go on"
+        await self.commit(status="paused", events=[EventRecord("run.stopped", {"reason": reason})])
+        return "paused"
+
+    async def _aborted(self, reason: str) -> str:
+        await self._safe("abort")
+        self.state.message = reason
+        await self.commit(status="aborted", events=[EventRecord("run.aborted", {"reason": reason})])
+        return "aborted"
 
     async def _run_step(self, step: Step) -> None:
         state = self.state.step(step.name)

@@ -167,7 +167,7 @@ class PmtLabApp(App[None]):
     async def close_station(self) -> None:
         """Stop any run (devices safe), close the station and wait for it to be safe."""
         if self.active_run is not None and self.active_run.status not in FINISHED:
-            self.active_run.abort("the TUI was closed")
+            self.active_run.stop("the TUI was closed")
         protocol = [w for w in self.workers if w.group == "protocol"]
         if protocol:
             await self.workers.wait_for_complete(protocol)
@@ -178,14 +178,15 @@ class PmtLabApp(App[None]):
 
     @work(group="quit", exclusive=True, exit_on_error=False)
     async def action_request_quit(self) -> None:
-        """Quit; an active run is aborted (devices safe) after a confirmation."""
+        """Quit; an active run is stopped (devices safe, resumable) after a confirmation."""
         if self.active_run is not None and self.active_run.status not in FINISHED:
             sure = await self.push_screen_wait(
                 YesNoDialog(
                     "Quit?",
-                    f"Run {self.active_run.run_id} is active. Quitting aborts it and puts every "
-                    "device in its safe state.",
-                    "Abort and quit",
+                    f"Run {self.active_run.run_id} is active. Quitting stops it and puts every "
+                    "device in its safe state; the run is offered for resume on the next start "
+                    "(an interrupted exposure or post-cure is then yours to decide).",
+                    "Stop and quit",
                 )
             )
             if not sure:

@@ -3,6 +3,7 @@ interrupted irreversible steps and suspenders — no app, no hardware."""
 
 from __future__ import annotations
 
+import asyncio
 import subprocess
 import sys
 from pathlib import Path
@@ -18,7 +19,7 @@ from pmt_lab.db import Database, open_database
 from pmt_lab.db.models import Event, Measurement, Run, Sample
 from pmt_lab.db.repository import Actor, create_batch, create_samples
 from pmt_lab.protocols.engine import ProtocolDefinition, ProtocolRun, Step, StepContext
-from pmt_lab.protocols.operator import MeasurementRequest, ScriptedOperator
+from pmt_lab.protocols.operator import MeasurementRequest, OperatorDeclined, ScriptedOperator
 
 ACTOR = Actor("ada", "bench-1")
 
@@ -463,3 +464,60 @@ async def test_scripted_confirmations_can_act_first() -> None:
     await operator.confirm(Confirmation("other", "y"))
     assert done == ["placed", "sync"]
     assert operator.keys() == ["swelling/blot/3", "plain", "other"]
+
+
+@pytest.mark.parametrize("where", ["wash", "cure"])
+async def test_stop_leaves_the_run_resumable_with_devices_safe(db: Database, where: str) -> None:
+    """Closing the station program stops a run, not aborts it: safe, paused, resumable;
+    a stopped post-cure (lamp was on) is the operator's decision on resume."""
+    devices = FakeDevices()
+    clock = VirtualClock()
+    run = _new_run(db, ScriptedOperator(measure_default=lambda r: 5.0), devices, clock)
+    stop_at = {"wash": 3 * 1800 + 30.0, "cure": 3 * 1800 + 60 + 100.0}[where]
+
+    async def closer() -> None:
+        await clock.sleep(stop_at)
+        run.stop("the TUI was closed")
+
+    task = asyncio.create_task(closer())
+    assert await run.execute() == "paused"
+    await task
+    assert devices.lamp_on is False
+    kinds = [kind for _, kind in _events(db, run.run_id)]
+    assert kinds[-2:] == ["devices.safe", "run.stopped"] and "run.aborted" not in kinds
+    with db.read() as session:
+        row = session.get(Run, run.run_id)
+        assert row is not None and row.status == "paused"
+        assert "resume to go on" in (row.state or {}).get("message", "")
+    operator = ScriptedOperator(
+        measure_default=lambda r: 5.0, answers={"interrupted/*": "repeat", "repeat/*": "stopped"}
+    )
+    resumed = ProtocolRun.open(
+        {"toy": TOY},
+        run.run_id,
+        db,
+        ACTOR,
+        clock=VirtualClock(),
+        devices=devices,
+        operator=operator,
+    )
+    assert await resumed.execute() == "completed"
+    asked = operator.keys()
+    assert ("interrupted/cure" in asked) == (where == "cure")
+    assert len(_masses(db)) == 3  # nothing weighed twice
+
+
+async def test_a_put_off_fault_decision_stops_the_run_resumably(db: Database) -> None:
+    """A fault's retry-or-abort is the operator's: declining it decides nothing."""
+    devices = FakeDevices()
+    devices.fail_next = 1
+
+    def put_off(request: Any) -> str:
+        raise OperatorDeclined("not now")
+
+    operator = ScriptedOperator(measure_default=lambda r: 5.0, answers={"fault/*": put_off})
+    run = _new_run(db, operator, devices)
+    assert await run.execute() == "paused"
+    kinds = [kind for _, kind in _events(db, run.run_id)]
+    assert "step.fault" in kinds and kinds[-2:] == ["devices.safe", "run.stopped"]
+    assert devices.lamp_on is False

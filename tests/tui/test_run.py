@@ -153,3 +153,19 @@ async def test_whole_protocol_through_the_tui(app: PmtLabApp, bench: Any) -> Non
             select(Measurement).where(Measurement.run_id == run_id, Measurement.quantity == "mass")
         ).all()
         assert masses and all(m.value > 0 for m in masses)
+
+
+async def test_closing_the_tui_stops_the_run_resumably(app: PmtLabApp, bench: Any) -> None:
+    async with app.run_test(size=(100, 32)) as pilot:
+        await wait_for(pilot, lambda: app.station is not None, "the station")
+        await pilot.press("n")
+        await wait_for(pilot, lambda: isinstance(app.screen, PickDialog), "the sample list")
+        await pilot.press("enter")
+        await wait_for(pilot, lambda: dialog(app) is not None, "the first prompt")
+        run_id = app.model.run_id
+        await app.close_station()
+    with bench.context.db.read() as session:
+        run = session.get(Run, run_id)
+        assert run is not None and run.status == "paused"  # offered for resume next time
+        kinds = list(session.scalars(select(Event.kind).where(Event.run_id == run_id)))
+    assert kinds[-2:] == ["devices.safe", "run.stopped"] and "run.aborted" not in kinds
