@@ -18,7 +18,7 @@ from typing import Any
 
 from pmt_lab.clock import ScaledClock, SystemClock
 from pmt_lab.commands.common import add_db_option, add_operator_option, load_from_args
-from pmt_lab.config import Settings
+from pmt_lab.config import CaliperSection, Settings
 from pmt_lab.db import Database, open_database
 from pmt_lab.db.repository import Actor
 from pmt_lab.errors import BadInputError
@@ -91,6 +91,21 @@ class SimulatedHands:
             self.technician.immersed_at = float(swelling.data["immersed_at"])
 
 
+class ConfiguredCaliper:
+    """The station's caliper readout (``caliper.url``), opened for each reading, so a cable
+    plugged in after start-up is found and a lost one costs only that reading."""
+
+    def __init__(self, section: CaliperSection) -> None:
+        self.section = section
+
+    async def read(self) -> float:
+        """One reading from the readout, mm."""
+        from pmt_lab.drivers.connect import caliper_from_config
+
+        async with caliper_from_config(self.section) as caliper:
+            return await caliper.read()
+
+
 def build_context(
     settings: Settings, db: Database, operator: str, *, simulated: bool, speed: float
 ) -> Any:
@@ -131,7 +146,19 @@ def build_context(
         async with station:
             yield station
 
-    return StationContext(db, actor, open_real, simulated=False, evaluator_for=evaluator_for)
+    reader = (
+        None
+        if settings.caliper.url in ("manual", "sim", "")
+        else ConfiguredCaliper(settings.caliper)
+    )
+    return StationContext(
+        db,
+        actor,
+        open_real,
+        simulated=False,
+        evaluator_for=evaluator_for,
+        caliper=None if reader is None else (lambda station: reader),
+    )
 
 
 def run(args: argparse.Namespace) -> int:
