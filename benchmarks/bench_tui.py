@@ -128,6 +128,9 @@ async def _measure(tmp: Path) -> list[tuple[str, float, str]]:
         lag = await monitor.stop()
         rows.append(("worst event-loop lag, 85 s exposure countdown", lag * 1000, "ms"))
         rows.append(("  99th percentile", monitor.p99() * 1000, "ms"))
+        # The worst is one stall as the countdown ends and the exposure/end dialog opens
+        # (asyncio debug: Textual's screen_update restyling the screen under the modal).
+        rows.append(("  samples over 50 ms", sum(x > 0.05 for x in monitor.lags), ""))
         rows.append(
             (
                 "countdown ticks shown",

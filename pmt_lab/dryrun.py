@@ -136,7 +136,10 @@ class ScriptedTechnician:
         if not files:
             raise BadInputError("no job on the simulated USB stick")
         task = asyncio.get_running_loop().create_task(printer.press_print(files[-1]))
-        await asyncio.sleep(0)  # the printer checks the file before its LCD lights
+        lit = asyncio.ensure_future(printer.lit.wait())
+        # the printer checks the file before its LCD lights: a refusal shows at once
+        await asyncio.wait({task, lit}, return_when=asyncio.FIRST_COMPLETED)
+        lit.cancel()
         if task.done():
             task.result()  # raises the printer's refusal: the operator sees no light
         self._printing = task

@@ -157,7 +157,8 @@ class StationPrinter:
         """Write the job atomically to the stick, read it back, and describe it."""
         if self.bitmap is None:
             raise BadInputError("no exposure bitmap for this sample: give the run a design")
-        job = build_job(self.profile, self.bitmap, exposure, self.name)
+        # encoding a panel-sized layer takes tens of ms: off the event loop, like the write
+        job = await asyncio.to_thread(build_job, self.profile, self.bitmap, exposure, self.name)
         receipt = await asyncio.to_thread(deliver, job.data, self.usb_folder, job.filename)
         return JobDelivery(
             receipt.path.name,

@@ -36,6 +36,10 @@ from pmt_lab.simulators.server import Connection, LineDevice
 logger = logging.getLogger(__name__)
 
 
+Layer = tuple[float, NDArray[np.uint8], int, str]
+"""One layer of a job: exposure time (s), panel image, lit pixels, image SHA-256."""
+
+
 @dataclass(frozen=True)
 class ExposedLayer:
     """One layer as the simulated LCD showed it."""
@@ -110,6 +114,8 @@ class PrinterSimulator:
         self.exposures: list[ExposureLog] = []
         self.rejections: list[Rejection] = []
         self._seen: dict[str, float] = {}
+        self.lit = asyncio.Event()
+        """Set while the LCD is exposing (a refused file never sets it)."""
 
     def files(self) -> list[str]:
         """Job files on the stick the machine would list (its own extension; no temp files)."""
@@ -132,10 +138,7 @@ class PrinterSimulator:
             The printer would refuse the file (``code`` says why).
         """
         digest, images = self._read(filename)
-        return digest, [
-            (exposure, int((image > 0).sum()), hashlib.sha256(image.tobytes()).hexdigest())
-            for exposure, image in images
-        ]
+        return digest, [(exposure, lit, pixel_hash) for exposure, _, lit, pixel_hash in images]
 
     def panel_image(self, filename: str) -> NDArray[np.uint8]:
         """The first layer of ``filename`` as the panel would show it (resolution_y,
@@ -148,8 +151,21 @@ class PrinterSimulator:
         """
         return self._read(filename)[1][0][1]
 
-    def _read(self, filename: str) -> tuple[str, list[tuple[float, NDArray[np.uint8]]]]:
-        """The file's hash and each layer's (exposure time in s, decoded panel image)."""
+    def _read(self, filename: str) -> tuple[str, list[Layer]]:
+        """The file's hash and each layer's (exposure time in s, decoded panel image, lit
+        pixels, image hash): the whole read, run on a worker thread when printing."""
+        digest, images = self._decode(filename)
+        return digest, [
+            (
+                exposure,
+                image,
+                int(np.count_nonzero(image)),
+                hashlib.sha256(image.tobytes()).hexdigest(),
+            )
+            for exposure, image in images
+        ]
+
+    def _decode(self, filename: str) -> tuple[str, list[tuple[float, NDArray[np.uint8]]]]:
         path = self.folder / filename
         try:
             data = path.read_bytes()
@@ -196,21 +212,19 @@ class PrinterSimulator:
         if filename not in self.files():
             raise PrinterError(f"{filename} is not on the USB stick", "NO_FILE")
         try:
-            digest, images = self._read(filename)
+            # reading and decoding a panel-sized job takes tens of ms: not on the event loop
+            digest, images = await asyncio.to_thread(self._read, filename)
         except PrinterFileError as exc:
             self.rejections.append(Rejection(filename, exc.code or "FILE", exc.detail))
             logger.info("[printer-sim] refused %s: %s", filename, exc.detail)
             raise
         self.state, self.current = "exposing", filename
+        self.lit.set()
         try:
             started_at, t0 = self.clock.now(), self.clock.monotonic()
             exposed = []
-            for i, (exposure, image) in enumerate(images):
+            for i, (exposure, image, lit, pixel_hash) in enumerate(images):
                 await self.clock.sleep(exposure)
-                lit, pixel_hash = (
-                    int((image > 0).sum()),
-                    hashlib.sha256(image.tobytes()).hexdigest(),
-                )
                 exposed.append(ExposedLayer(i, exposure, lit, pixel_hash, image))
             log = ExposureLog(
                 filename=filename,
@@ -222,6 +236,7 @@ class PrinterSimulator:
             )
         finally:
             self.state, self.current = "idle", None
+            self.lit.clear()
         self.exposures.append(log)
         logger.info("[printer-sim] exposed %s for %.3f s", filename, log.exposed_for)
         return log

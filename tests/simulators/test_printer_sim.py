@@ -120,6 +120,8 @@ async def test_watch_auto_prints_new_files(stick: Path) -> None:
     try:
         job = build_job(PROFILE, bitmap(), 30.0, "auto")
         (stick / job.filename).write_bytes(job.data)
+        # the job is read on a worker thread; then the LCD lights and virtual time runs
+        await asyncio.wait_for(printer.lit.wait(), timeout=10.0)
         for _ in range(50):
             await asyncio.sleep(0)
             if printer.exposures:
