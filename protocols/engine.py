@@ -596,39 +596,49 @@ class ProtocolRun:
                 await self._run_step(step)
         except asyncio.CancelledError:
             if self._stop_reason is None or self._abort_reason is not None:
-                return await self._aborted(self._abort_reason or "aborted")
-            return await self._stopped(self._stop_reason)
+                return await self._end("aborted", "abort", self._abort_reason or "aborted")
+            return await self._stop_here(self._stop_reason)
         except OperatorDeclined as exc:
             # a decision only the operator can make (retry or abort, repeat or scrap) was
             # put off: nothing goes on, and nothing is decided for them
-            return await self._stopped(f"decision put off ({exc})")
+            return await self._stop_here(f"decision put off ({exc})")
         except RunAborted as exc:
-            return await self._aborted(self._abort_reason or str(exc) or "aborted")
+            return await self._end("aborted", "abort", self._abort_reason or str(exc) or "aborted")
         except RunScrapped as exc:
-            await self._safe("scrap")
-            self.state.message = str(exc)
-            await self.commit(
-                status="scrapped",
-                sample_status="scrapped",
-                events=[EventRecord("run.scrapped", {"reason": str(exc)})],
-            )
-            return "scrapped"
-        await self._safe("end of run")
-        self.state.message = ""
-        await self.commit(status="completed", events=[EventRecord("run.completed")])
-        return "completed"
+            return await self._end("scrapped", "scrap", str(exc), sample_status="scrapped")
+        return await self._end("completed", "end of run", None)
 
-    async def _stopped(self, reason: str) -> str:
-        await self._safe("stop")
-        self.state.message = f"stopped: {reason}; resume to go on"
-        await self.commit(status="paused", events=[EventRecord("run.stopped", {"reason": reason})])
-        return "paused"
+    async def _stop_here(self, reason: str) -> str:
+        """Safe and paused, resumable: the run is not over."""
+        return await self._end(
+            "paused",
+            "stop",
+            reason,
+            event="run.stopped",
+            message=f"stopped: {reason}; resume to go on",
+        )
 
-    async def _aborted(self, reason: str) -> str:
-        await self._safe("abort")
-        self.state.message = reason
-        await self.commit(status="aborted", events=[EventRecord("run.aborted", {"reason": reason})])
-        return "aborted"
+    async def _end(
+        self,
+        status: RunStatus,
+        why: str,
+        reason: str | None,
+        *,
+        event: str | None = None,
+        message: str | None = None,
+        sample_status: str | None = None,
+    ) -> str:
+        """Put the devices safe, then record how the run left off (``run.<status>`` with
+        its reason unless ``event`` says otherwise); return the status."""
+        await self._safe(why)
+        self.state.message = message if message is not None else (reason or "")
+        payload = {} if reason is None else {"reason": reason}
+        await self.commit(
+            status=status,
+            events=[EventRecord(event or f"run.{status}", payload)],
+            sample_status=sample_status,
+        )
+        return status
 
     async def _run_step(self, step: Step) -> None:
         state = self.state.step(step.name)
