@@ -46,7 +46,7 @@ from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
 from pmt_lab.protocols.operator import MeasurementRequest, Request, ScriptedOperator
 from pmt_lab.protocols.pmt import PMT_PROTOCOL, PROTOCOLS, MeasureStep, PMTParameters
 from pmt_lab.protocols.recorder import RunState
-from pmt_lab.records import store_design
+from pmt_lab.records import evaluation_fields, store_design
 from pmt_lab.station import Station, StationEvaluator, simulated_station
 
 logger = logging.getLogger(__name__)
@@ -132,10 +132,7 @@ class ScriptedTechnician:
         """Select the newest job on the stick and tap Print; a refusal shows at once."""
         printer = self._bench().printer_sim
         assert printer is not None
-        files = sorted(printer.files(), key=lambda n: (printer.folder / n).stat().st_mtime)
-        if not files:
-            raise BadInputError("no job on the simulated USB stick")
-        task = asyncio.get_running_loop().create_task(printer.press_print(files[-1]))
+        task = asyncio.get_running_loop().create_task(printer.press_print(self._newest_job()))
         lit = asyncio.ensure_future(printer.lit.wait())
         # the printer checks the file before its LCD lights: a refusal shows at once
         await asyncio.wait({task, lit}, return_when=asyncio.FIRST_COMPLETED)
@@ -150,17 +147,21 @@ class ScriptedTechnician:
             self.exposures.append(await self._printing)
             self._printing = None
 
+    def _newest_job(self) -> str:
+        """The job the technician selects on the touchscreen: the newest on the stick."""
+        printer = self._bench().printer_sim
+        assert printer is not None
+        files = sorted(printer.files(), key=lambda n: (printer.folder / n).stat().st_mtime)
+        if not files:
+            raise BadInputError("no job on the simulated USB stick")
+        return str(files[-1])
+
     def _exposed_panel(self) -> Any:
         """The panel image the film received: the last exposure's, or (after a restart,
         when the printer's log is gone) the newest job on the stick read again."""
         if self.exposures and self.exposures[-1].layers[0].pixels is not None:
             return self.exposures[-1].layers[0].pixels
-        printer = self._bench().printer_sim
-        assert printer is not None
-        files = sorted(printer.files(), key=lambda n: (printer.folder / n).stat().st_mtime)
-        if not files:
-            raise BadInputError("the film was never exposed: no job on the simulated USB stick")
-        return printer.panel_image(files[-1])
+        return self._bench().printer_sim.panel_image(self._newest_job())
 
     async def _dried_shape(self) -> Any:
         from pmt_lab.simulators.film import DriedFilm
@@ -389,7 +390,8 @@ async def run_dry(
             technician.scan_folder = settings.database.data_dir / "dry-run" / f"run-{run.run_id}"
             technician.on_morphed = _film_recorder(db, actor, run.run_id, run_sample)
             technician.notes = notes
-            technician.shape = stored_film(db, run.run_id)
+            if resume_run is not None:
+                technician.shape = stored_film(db, run.run_id)
         swelling = run.state.steps.get("swelling")
         if swelling is not None and "immersed_at" in swelling.data:
             technician.immersed_at = float(swelling.data["immersed_at"])
@@ -415,22 +417,19 @@ def _film_recorder(
     def record(shape: Any) -> None:
         from pmt_lab.simulators.film import DRY_RUN_NOTE
 
-        with tempfile.TemporaryDirectory() as tmp:
-            stl = shape.write_stl(Path(tmp) / "dried-film.stl")
-            with db.write() as session:
-                digest = store_file(
-                    session, db.store, stl.read_bytes(), "dryrun-film", "dried-film.stl"
-                )
-                report = shape.report.as_dict()
-                report.pop("extra", None)
-                record_event(
-                    session,
-                    actor,
-                    MORPH_EVENT,
-                    {"report": report, "stl": digest, "note": DRY_RUN_NOTE},
-                    run_id=run_id,
-                    sample_id=sample_id,
-                )
+        stl: bytes = shape.trimesh().export(file_type="stl")
+        report = shape.report.as_dict()
+        report.pop("extra", None)
+        with db.write() as session:
+            digest = store_file(session, db.store, stl, "dryrun-film", "dried-film.stl")
+            record_event(
+                session,
+                actor,
+                MORPH_EVENT,
+                {"report": report, "stl": digest, "note": DRY_RUN_NOTE},
+                run_id=run_id,
+                sample_id=sample_id,
+            )
 
     return record
 
@@ -519,17 +518,6 @@ def _evaluation_of(db: Database, session: Session, run_id: int) -> dict[str, Any
     row = session.get(Evaluation, int(event.payload["evaluation_id"]))
     if row is None:
         return None
-    return {
-        "evaluation_id": row.id,
-        "scan_id": row.scan_id,
-        "target": row.target,
-        "diagonal_mm": row.diagonal_mm,
-        "mean_deviation_mm": row.mean_deviation_mm,
-        "mean_deviation_pct": row.mean_deviation_pct,
-        "max_deviation_mm": row.max_deviation_mm,
-        "max_deviation_pct": row.max_deviation_pct,
-        "rms_deviation_mm": row.rms_deviation_mm,
-        "pose": row.pose,
-        "shells": (row.shells or {}).get("shells", []),
-        "files": {role: str(db.store.path(digest)) for role, digest in (row.files or {}).items()},
-    }
+    fields = evaluation_fields(row)
+    fields["files"] = {role: str(db.store.path(sha)) for role, sha in fields["files"].items()}
+    return {"evaluation_id": row.id, "scan_id": row.scan_id, **fields}

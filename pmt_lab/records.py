@@ -163,6 +163,25 @@ def store_design(
         return row.id
 
 
+def evaluation_fields(row: Evaluation) -> dict[str, Any]:
+    """A stored evaluation's numbers as the ``evaluate`` JSON names them (mm, %), with its
+    pose, shells, target and file hashes; callers add the ids they report."""
+    return {
+        "target": row.target,
+        "target_mesh_hash": row.target_mesh_hash,
+        "pose": row.pose,
+        "diagonal_mm": row.diagonal_mm,
+        "mean_deviation_mm": row.mean_deviation_mm,
+        "mean_deviation_pct": row.mean_deviation_pct,
+        "max_deviation_mm": row.max_deviation_mm,
+        "max_deviation_pct": row.max_deviation_pct,
+        "rms_deviation_mm": row.rms_deviation_mm,
+        "shells": (row.shells or {}).get("shells", []),
+        "files": dict(row.files or {}),
+        "created_at": row.created_at.isoformat(),
+    }
+
+
 def store_evaluation(
     db: Database,
     actor: Actor,

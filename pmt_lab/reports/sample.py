@@ -26,7 +26,7 @@ from sqlalchemy.orm import Session
 from pmt_lab.db.models import Design, Evaluation, Scan, StoredFile
 from pmt_lab.db.store import FileStore
 from pmt_lab.errors import BadInputError, WorkFailedError
-from pmt_lab.records import BUILTIN_TARGET_NAMES, resolve_sample
+from pmt_lab.records import BUILTIN_TARGET_NAMES, evaluation_fields, resolve_sample
 from pmt_lab.reports.tables import REGIONS, specimen_values
 from pmt_lab.steps import DIMENSION_STEPS
 
@@ -155,21 +155,7 @@ def sample_record(session: Session, ref: str, evaluation_id: int | None = None) 
             "faces": s.face_count,
             "created_at": s.created_at.isoformat(),
         }
-        evaluation = {
-            "id": e.id,
-            "target": e.target,
-            "target_mesh_hash": e.target_mesh_hash,
-            "pose": e.pose,
-            "diagonal_mm": e.diagonal_mm,
-            "mean_deviation_mm": e.mean_deviation_mm,
-            "mean_deviation_pct": e.mean_deviation_pct,
-            "max_deviation_mm": e.max_deviation_mm,
-            "max_deviation_pct": e.max_deviation_pct,
-            "rms_deviation_mm": e.rms_deviation_mm,
-            "shells": (e.shells or {}).get("shells", []),
-            "files": e.files,
-            "created_at": e.created_at.isoformat(),
-        }
+        evaluation = {"id": e.id, **evaluation_fields(e)}
     lengths = specimen_values(session, "length").get(sample.label, {})
     table1: dict[str, dict[str, float]] = {}
     for step in DIMENSION_STEPS:
