@@ -76,8 +76,9 @@ class _Dialog(ModalScreen[T | None]):
         """Say what is wrong with the answer and keep the dialog open."""
         self.query_one("#dialog-error", Label).update(message)
 
+    @on(Button.Pressed, "#cancel")
     def action_decline(self) -> None:
-        """Close without an answer."""
+        """Close without an answer (Esc, or any dialog's Cancel / Not now button)."""
         self.dismiss(None)
 
 
@@ -106,10 +107,6 @@ class ConfirmDialog(_Dialog[bool]):
     @on(Button.Pressed, "#ok")
     def _ok(self) -> None:
         self.dismiss(True)
-
-    @on(Button.Pressed, "#cancel")
-    def _cancel(self) -> None:
-        self.dismiss(None)
 
 
 class YesNoDialog(_Dialog[bool]):
@@ -189,10 +186,6 @@ class InputDialog(_Dialog[str]):
     def _ok(self) -> None:
         self._submit()
 
-    @on(Button.Pressed, "#cancel")
-    def _cancel(self) -> None:
-        self.dismiss(None)
-
 
 class TextDialog(InputDialog):
     """A short text the protocol asks for (a reason, a file path)."""
@@ -247,10 +240,6 @@ class MeasureDialog(_Dialog[float]):
     def _ok(self) -> None:
         self._submit()
 
-    @on(Button.Pressed, "#cancel")
-    def _cancel(self) -> None:
-        self.dismiss(None)
-
 
 class ChoiceDialog(_Dialog[str]):
     """Pick one option: arrow keys and Enter, or the option's number."""
@@ -280,10 +269,6 @@ class ChoiceDialog(_Dialog[str]):
     def _picked(self, event: OptionList.OptionSelected) -> None:
         self.dismiss(self.options[event.option_index])
 
-    @on(Button.Pressed, "#cancel")
-    def _cancel(self) -> None:
-        self.dismiss(None)
-
 
 class PickDialog(_Dialog[int]):
     """Pick one of several rows (a sample, a run to resume); answers the row's id."""
@@ -304,10 +289,6 @@ class PickDialog(_Dialog[int]):
     @on(OptionList.OptionSelected)
     def _picked(self, event: OptionList.OptionSelected) -> None:
         self.dismiss(self.rows[event.option_index][0])
-
-    @on(Button.Pressed, "#cancel")
-    def _cancel(self) -> None:
-        self.dismiss(None)
 
 
 class FormDialog(_Dialog[dict[str, str]]):
@@ -375,7 +356,3 @@ class FormDialog(_Dialog[dict[str, str]]):
     @on(Button.Pressed, "#ok")
     def _ok(self) -> None:
         self._submit()
-
-    @on(Button.Pressed, "#cancel")
-    def _cancel(self) -> None:
-        self.dismiss(None)
