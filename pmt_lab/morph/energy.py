@@ -27,9 +27,18 @@ positions apart from ``|u|``; gradient and Hessian follow from the atan2 rule.
 near-equilateral meshes ``Σ 3|e|²/Ā_e θ²`` measures 3.1–3.3 κ² per unit area for a
 cylinder and 4.0 κ² for a sphere (isotropic, mesh-size independent), i.e. it behaves
 like ``3.2 (κ1² + κ2²) − 2.4 κ1κ2`` instead of the plate's ``κ1² + κ2² + 2ν κ1κ2``.
-A single ``c_b`` therefore matches cylindrical bending (folds, rods bending about one
-axis) within 5 % but under-counts doubly curved bending (sphere: −58 % at ν = 0.5).
-A Gaussian-curvature correction is open work (see docs/morph.md).
+The hinges alone thus match cylindrical bending within 5 % but are 58 % soft on a
+sphere (ν = 0.5) and 2.5× stiff on a saddle.
+
+**Gaussian curvature.** The missing ``κ1κ2`` part is ``K``, and ``∫K dA`` over a
+vertex's cell is its angle defect ``2π − Σ θ`` (Gauss–Bonnet). The energy adds
+``Σ_v c_K D_v (2π − Σ θ)`` over interior vertices with :data:`GAUSS_CALIBRATION`
+``c_K = ν + 0.375`` (``0.375 = c_b · 2.4``, the hinges' own ``K`` coefficient), so
+hinges plus defects behave like ``D/2 [(κ1 + κ2)² − 2(1 − ν) κ1κ2]``: measured within
+3–6 % of theory on spheres and within 5 % on cylinders, where developable bending has
+no defect. The defects are intrinsic (functions of edge lengths only), so the term adds
+no stiffness to a flat film beyond the hinges': the flat film's bending Hessian stays
+positive semi-definite with only the rigid modes at zero (tested, with rods).
 """
 
 from __future__ import annotations
@@ -414,3 +423,160 @@ class Assembler:
             minlength=self.nnz,
         )
         return sp.csr_matrix((data, self.cols, self.indptr), shape=(self.n, self.n))
+
+
+# --- Gaussian curvature -----------------------------------------------------------------
+
+#: Coefficient of the angle-defect term, in units of the plate stiffness ``D``. The
+#: calibrated hinge sum carries ``c_b (3.2 (κ1² + κ2²) − 2.4 κ1κ2) = ½(κ1² + κ2²)
+#: − 0.375 κ1κ2`` per unit area; the plate asks for ``½(κ1² + κ2²) + ν κ1κ2``, so the
+#: Gaussian term adds ``(ν + 0.375) D K``, integrated over the film as ``D`` times the
+#: angle defects (Gauss–Bonnet: ``∫K dA`` over a vertex's cell is its defect).
+GAUSS_CALIBRATION = POISSON + BENDING_CALIBRATION * 2.4
+
+#: Levi-Civita symbol, (3, 3, 3).
+_EPS = np.zeros((3, 3, 3))
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _EPS[_i, _j, _k] = 1.0
+    _EPS[_i, _k, _j] = -1.0
+#: (a, b) = C x for a corner's (x_v, x_next, x_prev): a = x_next − x_v, b = x_prev − x_v
+_C = np.block([[-_I3, _I3, _Z3], [-_I3, _Z3, _I3]])
+#: second derivative of a·b in (a, b)
+_D2DOT = np.block([[_Z3, _I3], [_I3, _Z3]])
+#: for corner k, its local vertex i is the triangle's vertex (k + i) % 3: the 9 dof
+#: indices of the triangle block in the corner's order
+_CORNER_DOF = np.array(
+    [[3 * ((k + i) % 3) + c for i in range(3) for c in range(3)] for k in range(3)]
+)
+
+
+def corner_angle_derivatives(
+    x: FloatArray, faces: IntArray, hessian: bool = True
+) -> tuple[FloatArray, FloatArray, FloatArray | None]:
+    """Interior angles of every triangle corner with gradients and Hessians.
+
+    ``θ = atan2(|a × b|, a · b)`` with ``a, b`` the two edges leaving the corner.
+
+    Parameters
+    ----------
+    x : (n, 3) float
+        Positions, mm.
+    faces : (m, 3) int
+
+    Returns
+    -------
+    theta : (m, 3) float
+        Angle at each corner, radians.
+    grad : (m, 3, 9) float
+        dθ/d(x0, x1, x2) in the triangle's vertex order, 1/mm.
+    hess : (m, 3, 9, 9) float or None
+        Exact second derivatives in the triangle's vertex order, 1/mm².
+    """
+    m = len(faces)
+    theta = np.empty((m, 3))
+    grad = np.zeros((m, 3, 9))
+    hess = np.zeros((m, 3, 9, 9)) if hessian else None
+    for k in range(3):
+        v, nxt, prv = faces[:, k], faces[:, (k + 1) % 3], faces[:, (k + 2) % 3]
+        a = x[nxt] - x[v]
+        b = x[prv] - x[v]
+        n = np.cross(a, b)
+        s = np.linalg.norm(n, axis=1)
+        c = np.einsum("ij,ij->i", a, b)
+        theta[:, k] = np.arctan2(s, c)
+        safe = np.maximum(s, 1e-300)
+        # d|n|/d(a, b) = ((b × n), (n × a)) / |n|
+        gs = np.concatenate([np.cross(b, n), np.cross(n, a)], axis=1) / safe[:, None]
+        gc = np.concatenate([b, a], axis=1)
+        rho = s**2 + c**2
+        num = c[:, None] * gs - s[:, None] * gc
+        g_ab = num / rho[:, None]
+        idx = _CORNER_DOF[k]
+        grad[:, k, idx] = g_ab @ _C
+        if hess is None:
+            continue
+        # dn/d(a, b) = [−[b]×, [a]×] and d²n_i/da_j db_k = ε_ijk
+        jn = np.concatenate([-_skew(b), _skew(a)], axis=2)
+        cross_term = np.einsum("ei,ijk->ejk", n, _EPS)
+        d2n = np.zeros((m, 6, 6))
+        d2n[:, 0:3, 3:6] = cross_term
+        d2n[:, 3:6, 0:3] = np.transpose(cross_term, (0, 2, 1))
+        hs = (np.transpose(jn, (0, 2, 1)) @ jn + d2n) / safe[:, None, None] - _outer(gs, gs) / safe[
+            :, None, None
+        ]
+        h_ab = (
+            c[:, None, None] * hs - s[:, None, None] * _D2DOT + _outer(gc, gs) - _outer(gs, gc)
+        ) / rho[:, None, None] - _outer(num, 2 * s[:, None] * gs + 2 * c[:, None] * gc) / (rho**2)[
+            :, None, None
+        ]
+        h_ab = 0.5 * (h_ab + np.transpose(h_ab, (0, 2, 1)))
+        hess[:, k][:, idx[:, None], idx[None, :]] = _C.T @ h_ab @ _C
+    return theta, grad, hess
+
+
+def gauss_weights(
+    flat: FloatArray, faces: IntArray, plate: FloatArray, boundary: IntArray
+) -> FloatArray:
+    """Per-corner weight ``c_K D_v`` of the angle-defect term, N·mm, shape (m, 3).
+
+    ``D_v`` is the area-weighted harmonic mean of the plate stiffness of the triangles
+    around vertex ``v`` (the cell's faces bend in series, as at a hinge); corners at
+    boundary vertices weigh 0 (a free edge has no angle defect).
+
+    Parameters
+    ----------
+    flat : (n, 2) float
+        Flat positions, mm.
+    faces : (m, 3) int
+    plate : (m,) float
+        Plate stiffness per triangle, N·mm.
+    boundary : (b,) int
+        Boundary vertex indices.
+    """
+    n = len(flat)
+    p = flat[faces]
+    d1, d2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    cell = np.bincount(faces.reshape(-1), np.repeat(area, 3), minlength=n)
+    compliance = np.bincount(faces.reshape(-1), np.repeat(area / plate, 3), minlength=n)
+    d_v = cell / np.maximum(compliance, 1e-300)
+    d_v[boundary] = 0.0
+    return np.asarray(GAUSS_CALIBRATION * d_v[faces])
+
+
+def gauss_energy(
+    x: FloatArray, faces: IntArray, weights: FloatArray, hessian: bool = True
+) -> tuple[float, FloatArray, FloatArray | None]:
+    """Gaussian-curvature energy ``Σ_v c_K D_v (2π − Σ θ)`` over interior vertices.
+
+    Written per triangle, ``−Σ_corners w θ`` plus the constant ``2π Σ_v w_v``, so it
+    assembles with the stretching blocks (same faces).
+
+    Parameters
+    ----------
+    x : (n, 3) float
+        Positions, mm.
+    faces : (m, 3) int
+    weights : (m, 3) float
+        From :func:`gauss_weights`, N·mm.
+
+    Returns
+    -------
+    energy
+        N·mm (0 for any flat state).
+    grad : (m, 9) float
+        Per-triangle gradient blocks, N.
+    hess : (m, 9, 9) float or None
+        Per-triangle Hessians, N/mm.
+    """
+    theta, g, h = corner_angle_derivatives(x, faces, hessian)
+    # the angles of a flat interior vertex sum to 2π: Σ_c w (θ_flat − θ) with Σ θ_flat
+    # per vertex = 2π, written as 2π Σ_v w_v − Σ_c w θ
+    per_vertex = np.bincount(faces.reshape(-1), weights.reshape(-1)) / np.maximum(
+        np.bincount(faces.reshape(-1)), 1
+    )
+    energy = float(2 * np.pi * per_vertex.sum() - np.sum(weights * theta))
+    grad = -np.einsum("mc,mci->mi", weights, g)
+    if h is None:
+        return energy, grad, None
+    return energy, grad, -np.einsum("mc,mcij->mij", weights, h)

@@ -26,7 +26,7 @@ from scipy.sparse.linalg import SuperLU, splu
 
 from pmt_lab.errors import WorkFailedError
 from pmt_lab.morph import energy as en
-from pmt_lab.morph.mesh import FilmMesh, FloatArray, hinges
+from pmt_lab.morph.mesh import FilmMesh, FloatArray, boundary_edges, hinges
 
 logger = logging.getLogger(__name__)
 
@@ -166,6 +166,7 @@ class FilmModel:
         self.modulus = np.where(mesh.rod, m.rod_modulus, m.membrane_modulus)
         self.final_ratio = np.where(mesh.rod, m.rod_ratio, m.membrane_ratio)
         self.assembler = en.Assembler(len(mesh.vertices), [mesh.faces, self.hinge])
+        self.boundary = np.unique(boundary_edges(mesh.faces))
         self._t = -1.0
         self.set_shrinkage(1.0)
 
@@ -184,28 +185,32 @@ class FilmModel:
         self.stiffness = en.hinge_stiffness(
             self.mesh.vertices, self.mesh.faces, self.hinge, self.hinge_faces, plate
         )
+        self.gauss = en.gauss_weights(self.mesh.vertices, self.mesh.faces, plate, self.boundary)
 
     def energy(self, x: FloatArray) -> float:
         """Total energy at positions ``x`` (n, 3), N·mm."""
         e1, _, _ = en.stretch_energy(x, self.mesh.faces, self.rest, hessian=False)
         e2, _, _ = en.bend_energy(x, self.hinge, self.stiffness, hessian=False, grad_needed=False)
-        return e1 + e2
+        e3, _, _ = en.gauss_energy(x, self.mesh.faces, self.gauss, hessian=False)
+        return e1 + e2 + e3
 
     def gradient(self, x: FloatArray) -> tuple[float, FloatArray]:
         """Energy and gradient (3n,)."""
         e1, g1, _ = en.stretch_energy(x, self.mesh.faces, self.rest, hessian=False)
         e2, g2, _ = en.bend_energy(x, self.hinge, self.stiffness, hessian=False)
-        return e1 + e2, self.assembler.gradient([g1, g2])
+        e3, g3, _ = en.gauss_energy(x, self.mesh.faces, self.gauss, hessian=False)
+        return e1 + e2 + e3, self.assembler.gradient([g1 + g3, g2])
 
     def derivatives(self, x: FloatArray) -> tuple[float, FloatArray, sp.csr_matrix]:
         """Energy, gradient (3n,) and exact sparse Hessian (3n, 3n)."""
         e1, g1, h1 = en.stretch_energy(x, self.mesh.faces, self.rest)
         e2, g2, h2 = en.bend_energy(x, self.hinge, self.stiffness)
-        assert h1 is not None and h2 is not None
+        e3, g3, h3 = en.gauss_energy(x, self.mesh.faces, self.gauss)
+        assert h1 is not None and h2 is not None and h3 is not None
         return (
-            e1 + e2,
-            self.assembler.gradient([g1, g2]),
-            self.assembler.hessian([h1, h2]),
+            e1 + e2 + e3,
+            self.assembler.gradient([g1 + g3, g2]),
+            self.assembler.hessian([h1 + h3, h2]),
         )
 
     def stretches(self, x: FloatArray) -> FloatArray:

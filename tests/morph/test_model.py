@@ -12,7 +12,13 @@ from hypothesis import strategies as st
 from shapely.geometry import Point, box
 
 from pmt_lab.morph import energy as en
-from pmt_lab.morph.mesh import FilmMesh, bitmap_regions, conforming_mesh, hinges
+from pmt_lab.morph.mesh import (
+    FilmMesh,
+    bitmap_regions,
+    boundary_edges,
+    conforming_mesh,
+    hinges,
+)
 from pmt_lab.morph.solver import FilmModel, SolverOptions, newton, solve
 
 Fun = Callable[[Any], tuple[Any, Any]]
@@ -168,50 +174,112 @@ def test_bending_terms_match_finite_differences() -> None:
     np.testing.assert_allclose(h_fd, h[0], atol=1e-7)
 
 
-def _disk_mesh(radius: float, edge: float) -> tuple[FilmMesh, Any, Any, float]:
+def _disk_mesh(radius: float, edge: float) -> tuple[FilmMesh, Any, Any, Any, float]:
     mesh = conforming_mesh(Point(0, 0).buffer(radius, quad_segs=32), None, edge)
     hinge, hinge_faces = hinges(mesh.faces)
     plate = np.ones(len(mesh.faces))  # D = 1
     k = en.hinge_stiffness(mesh.vertices, mesh.faces, hinge, hinge_faces, plate)
+    weights = en.gauss_weights(
+        mesh.vertices, mesh.faces, plate, np.unique(boundary_edges(mesh.faces))
+    )
     area = mesh.areas
     covered = float(np.sum(area[hinge_faces[:, 0]] + area[hinge_faces[:, 1]]) / 3.0)
-    return mesh, hinge, k, covered
+    return mesh, hinge, k, weights, covered
 
 
+def _plate_energy(mesh: FilmMesh, x: Any, hinge: Any, k: Any, weights: Any) -> float:
+    bend, _, _ = en.bend_energy(x, hinge, k, hessian=False)
+    gauss, _, _ = en.gauss_energy(x, mesh.faces, weights, hessian=False)
+    return bend + gauss
+
+
+@pytest.mark.parametrize("edge", [0.6, 1.0])
 @pytest.mark.parametrize("radius_of_curvature", [20.0, 40.0])
 @pytest.mark.parametrize("turn_deg", [0.0, 30.0, 90.0])
 def test_bending_matches_plate_theory_on_cylinder(
-    radius_of_curvature: float, turn_deg: float
+    radius_of_curvature: float, turn_deg: float, edge: float
 ) -> None:
-    mesh, hinge, k, covered = _disk_mesh(8.0, 0.6)
+    mesh, hinge, k, weights, covered = _disk_mesh(8.0, edge)
     t = np.radians(turn_deg)
     p = mesh.vertices @ np.array([[np.cos(t), -np.sin(t)], [np.sin(t), np.cos(t)]])
     u, v = p[:, 0], p[:, 1]
     big_r = radius_of_curvature
     x = np.column_stack([big_r * np.sin(u / big_r), v, big_r * (1 - np.cos(u / big_r))])
-    energy, _, _ = en.bend_energy(x, hinge, k, hessian=False)
     theory = 0.5 / big_r**2 * covered  # D/2 (2H)^2, K = 0
-    assert energy == pytest.approx(theory, rel=0.10)
+    assert _plate_energy(mesh, x, hinge, k, weights) == pytest.approx(theory, rel=0.10)
+    # a developable bend has no angle defect: the Gaussian term adds only the chords'
+    # discretisation error (vertices on the cylinder, flat triangles between them)
+    gauss, _, _ = en.gauss_energy(x, mesh.faces, weights, hessian=False)
+    assert abs(gauss) < 0.01 * theory
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="hinge energy lacks the Gaussian-curvature term: sphere energy is ~58 % low "
-    "with the cylinder calibration (open work, docs/morph.md)",
-)
+@pytest.mark.parametrize("edge", [0.6, 1.0])
 @pytest.mark.parametrize("radius_of_curvature", [25.0, 50.0])
-def test_bending_matches_plate_theory_on_sphere(radius_of_curvature: float) -> None:
-    mesh, hinge, k, covered = _disk_mesh(8.0, 0.6)
+def test_bending_matches_plate_theory_on_sphere(radius_of_curvature: float, edge: float) -> None:
+    mesh, hinge, k, weights, covered = _disk_mesh(8.0, edge)
     p = mesh.vertices
     big_r = radius_of_curvature
     rho = np.linalg.norm(p, axis=1)
     phi = rho / big_r  # azimuthal-equidistant map onto the sphere
     scale = np.where(rho > 0, big_r * np.sin(phi) / np.maximum(rho, 1e-12), 1.0)
     x = np.column_stack([p * scale[:, None], big_r * (1 - np.cos(phi))])
-    energy, _, _ = en.bend_energy(x, hinge, k, hessian=False)
     nu = en.POISSON
     theory = 0.5 * (2 + 2 * nu) / big_r**2 * covered  # D/2 [(2H)^2 - 2(1-nu)K]
-    assert energy == pytest.approx(theory, rel=0.10)
+    assert _plate_energy(mesh, x, hinge, k, weights) == pytest.approx(theory, rel=0.10)
+    # the hinges alone are far too soft on a sphere: the Gaussian term is what fixes it
+    bend, _, _ = en.bend_energy(x, hinge, k, hessian=False)
+    assert bend < 0.5 * theory
+
+
+def test_gauss_term_matches_finite_differences() -> None:
+    mesh, x, _ = _random_state(7)
+    plate = np.where(mesh.rod, 3.0, 0.002)
+    weights = en.gauss_weights(
+        mesh.vertices, mesh.faces, plate, np.unique(boundary_edges(mesh.faces))
+    )
+    assembler = en.Assembler(len(x), [mesh.faces])
+    n = len(x)
+
+    def fun(v: Any) -> tuple[Any, Any]:
+        e, g, _ = en.gauss_energy(v.reshape(n, 3), mesh.faces, weights, hessian=False)
+        return e, assembler.gradient([g])
+
+    _, g_blocks, h_blocks = en.gauss_energy(x, mesh.faces, weights)
+    assert h_blocks is not None
+    g = assembler.gradient([g_blocks])
+    h = assembler.hessian([h_blocks]).toarray()
+    g_fd = _fd_check(fun, x.reshape(-1))
+    assert np.abs(g_fd - g).max() <= 1e-6 * np.abs(g).max()
+    h_fd = np.array(
+        [
+            (fun(x.reshape(-1) + 1e-6 * e)[1] - fun(x.reshape(-1) - 1e-6 * e)[1]) / 2e-6
+            for e in np.eye(3 * n)
+        ]
+    )
+    assert np.abs(h_fd - h).max() <= 1e-5 * np.abs(h).max()
+    # energy is the weighted angle defect: zero for any flat state
+    flat = np.column_stack([mesh.vertices, np.zeros(n)])
+    assert abs(en.gauss_energy(flat, mesh.faces, weights, hessian=False)[0]) < 1e-12
+
+
+def test_flat_film_bending_is_positive_semidefinite() -> None:
+    """Hinges plus angle defects never make the flat state unstable on their own.
+
+    With the stretching stress-free (no shrinkage yet), the out-of-plane Hessian of a
+    rod cross in a membrane disk has exactly the three rigid zero modes (z shift, two
+    tilts) and is otherwise positive: the Gaussian term creates no spurious buckling.
+    """
+    rods = box(-6, -0.3, 6, 0.3).union(box(-0.3, -6, 0.3, 6))
+    mesh = conforming_mesh(Point(0, 0).buffer(8.0, quad_segs=16), rods, 1.0, 0.7)
+    model = FilmModel(mesh)
+    model.set_shrinkage(0.0)
+    flat = np.column_stack([mesh.vertices, np.zeros(len(mesh.vertices))])
+    _, _, h = model.derivatives(flat)
+    z = np.arange(2, h.shape[0], 3)
+    values = np.linalg.eigvalsh(h[z][:, z].toarray())
+    scale = values.max()
+    assert np.all(values > -1e-10 * scale)
+    assert np.sum(values < 1e-10 * scale) == 3
 
 
 @settings(max_examples=15, deadline=None)
