@@ -114,6 +114,10 @@ class Step:
     operator must decide whether to repeat it or scrap the sample."""
     hazard: ClassVar[str | None] = None
     """What is dangerous while the step runs (e.g. ``"UV"``), for banners."""
+    sample_status_while: ClassVar[str | None] = None
+    """The sample's status while the step runs (recorded when it starts), if any."""
+    sample_status_after: ClassVar[str | None] = None
+    """The sample's status once the step is done (recorded with its completion)."""
 
     async def run(self, ctx: StepContext) -> None:
         """Carry the step out."""
@@ -606,7 +610,7 @@ class ProtocolRun:
             return await self._end("aborted", "abort", self._abort_reason or str(exc) or "aborted")
         except RunScrapped as exc:
             return await self._end("scrapped", "scrap", str(exc), sample_status="scrapped")
-        return await self._end("completed", "end of run", None)
+        return await self._end("completed", "end of run", None, sample_status="done")
 
     async def _stop_here(self, reason: str) -> str:
         """Safe and paused, resumable: the run is not over."""
@@ -652,6 +656,7 @@ class ProtocolRun:
                 state.started_at = self.clock.monotonic()
             await self.commit(
                 current_step=step.name,
+                sample_status=step.sample_status_while,
                 events=[
                     EventRecord(
                         "step.started" if first else "step.resumed",
@@ -675,6 +680,7 @@ class ProtocolRun:
             state.status = "done"
             state.finished_at = self.clock.monotonic()
             await self.commit(
+                sample_status=step.sample_status_after,
                 events=[
                     EventRecord(
                         "step.completed",
@@ -685,7 +691,7 @@ class ProtocolRun:
                         },
                         step.name,
                     )
-                ]
+                ],
             )
             return
 

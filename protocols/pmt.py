@@ -132,6 +132,7 @@ class SwellingStep(Step):
 
     name = "swelling"
     title = "Swelling in the second monomer"
+    sample_status_while = "swelling"
 
     async def run(self, ctx: StepContext) -> None:
         """Weigh until constant (or the operator decides past the maximum)."""
@@ -192,6 +193,7 @@ class ExposureStep(Step):
     name = "exposure"
     title = "LCD exposure (405 nm)"
     repeatable = False
+    sample_status_after = "exposed"
     hazard = "UV (printer LCD)"
 
     async def run(self, ctx: StepContext) -> None:
@@ -242,9 +244,18 @@ class ExposureStep(Step):
 class TimedStep(Step):
     """Start something, wait a fixed time, confirm its end (acetone wash, timed drying)."""
 
-    def __init__(self, name: str, title: str, start: str, end: str, seconds_of: str) -> None:
+    def __init__(
+        self,
+        name: str,
+        title: str,
+        start: str,
+        end: str,
+        seconds_of: str,
+        sample_status_after: str | None = None,
+    ) -> None:
         self.name = name  # type: ignore[misc]
         self.title = title  # type: ignore[misc]
+        self.sample_status_after = sample_status_after  # type: ignore[misc]
         self.start = start
         self.end = end
         self.seconds_of = seconds_of
@@ -264,6 +275,7 @@ class DryingStep(Step):
 
     name = "drying"
     title = "Drying"
+    sample_status_after = "dried"
 
     async def run(self, ctx: StepContext) -> None:
         """Dry as the parameters say."""
@@ -338,6 +350,7 @@ class PostCureStep(Step):
     name = "postcure"
     title = "Post-cure (405 nm flood lamp)"
     repeatable = False
+    sample_status_after = "cured"
     hazard = "UV (flood lamp)"
 
     async def run(self, ctx: StepContext) -> None:
@@ -394,6 +407,7 @@ class ScanStep(Step):
 
     name = "scan"
     title = "Scan and evaluation"
+    sample_status_after = "scanned"
 
     async def run(self, ctx: StepContext) -> None:
         """Record the scan file, then (when the station can) its deviation from the target."""
@@ -460,6 +474,7 @@ def build_steps(params: BaseModel) -> list[Step]:
             "Put the film into acetone",
             "Take the film out of the acetone",
             "wash",
+            sample_status_after="washed",
         ),
         MeasureStep(
             "measure_washed",

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import pytest
 from pydantic import ValidationError
@@ -14,7 +15,7 @@ from sqlalchemy import select
 from pmt_lab.clock import VirtualClock
 from pmt_lab.config import load_settings
 from pmt_lab.db import Database, open_database
-from pmt_lab.db.models import Event, Measurement
+from pmt_lab.db.models import Event, Measurement, Run, Sample
 from pmt_lab.db.repository import Actor, create_batch, create_samples
 from pmt_lab.protocols.engine import ProtocolRun
 from pmt_lab.protocols.mass_constancy import MassConstancy
@@ -188,6 +189,37 @@ async def test_whole_protocol_step_sequence_and_records(db: Database) -> None:
         (6, "non"),
     ]
     assert all(m.operator == "ada" and m.station == "bench-1" for m in measurements)
+
+
+async def test_sample_status_follows_the_protocol(db: Database) -> None:
+    run, _ = _run(db, PMTParameters())
+    seen: list[tuple[str | None, str]] = []
+    commit = run.recorder.commit
+
+    async def spy(state: Any, **kwargs: Any) -> list[int]:
+        ids = await commit(state, **kwargs)
+        with db.read() as session:
+            (sample,) = session.scalars(select(Sample)).all()
+            row = session.get(Run, run.run_id)
+            assert row is not None
+            if not seen or seen[-1][1] != sample.status:
+                seen.append((row.current_step, sample.status))
+        return ids
+
+    run.recorder.commit = spy  # type: ignore[method-assign]
+    assert await run.execute() == "completed"
+    assert [status for _, status in seen] == [
+        "registered",
+        "swelling",
+        "exposed",
+        "washed",
+        "dried",
+        "cured",
+        "scanned",
+        "done",
+    ]
+    # each status is written with the step that causes it
+    assert seen[1][0] == "swelling" and seen[2][0] == "exposure" and seen[5][0] == "postcure"
 
 
 async def test_postcure_is_suspended_while_the_lamp_warms_up(db: Database) -> None:
