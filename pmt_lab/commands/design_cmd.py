@@ -44,6 +44,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     parser.add_argument("target", help=f"{', '.join(BUILTIN_TARGETS)} or a mesh file (STL/OBJ/PLY)")
     parser.add_argument("--perimeter", choices=PERIMETER_MODES, default="none")
+    parser.add_argument(
+        "--full-method",
+        choices=("auto", "solve", "construction"),
+        default="auto",
+        help="full perimeter: solve (boundary tucks held flat in the solve), construction "
+        "(no boundary stars) or auto (solve, else construction; the JSON says which)",
+    )
     parser.add_argument("--printer", choices=sorted(PRINTERS), default=DEFAULT_PRINTER)
     parser.add_argument("--out", metavar="DIR", help="output folder (default: ./design-TARGET)")
     parser.add_argument("--rings", type=int, help="built-in targets: hexagonal rings (cell count)")
@@ -220,6 +227,7 @@ def _run(
         budget_fill=args.budget_fill,
         truncate=args.truncate,
         twist_deg=args.twist,
+        full_method=args.full_method,
         ratios=ratios,
     )
     result = design(target, params, progress)
@@ -252,6 +260,8 @@ def _run(
     summary: dict[str, object] = {
         "target": target.name,
         "perimeter": params.perimeter,
+        "perimeter_method": result.perimeter_method,
+        "perimeter_fallback": result.perimeter_fallback,
         "printer": params.printer,
         "pattern_size_mm": [w, h],
         "pattern_to_target_ratio": result.pattern_ratio,
@@ -277,6 +287,8 @@ def _run(
         print(json.dumps(summary))
     else:
         print(f"target    {target.name} ({params.perimeter} perimeter, {params.printer})")
+        if result.perimeter_fallback:
+            print(f"perimeter by {result.perimeter_method}: {result.perimeter_fallback}")
         print(f"pattern   {w:.1f} × {h:.1f} mm on the LCD, ratio {result.pattern_ratio:.3f}")
         print(
             f"solver    {result.solution.iterations} iterations, developability "

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from typing import Literal
 
 import numpy as np
-from numpy.typing import ArrayLike
+from numpy.typing import ArrayLike, NDArray
 
 from pmt_lab.design.frames import ShrinkRatios
 from pmt_lab.design.geometry import FloatArray, IntArray, boundary_loops, fold_angles
@@ -185,9 +185,9 @@ def assign(
     interior = topo.interior_edge
     theta = np.zeros(len(topo.edges))
     theta[interior], _ = fold_angles(solved, topo.hinge[interior])
-    flat_edge = np.isin(tess.edge_class, FLAT_CLASSES)
+    flat_edge = held_flat(tess, perimeter)
     theta[flat_edge] = 0.0  # held at 0 by the solve; round-off must not make them M/V
-    class_signs = crease_class_signs(tess, theta)
+    class_signs = crease_class_signs(tess, theta, flat_edge)
     assignment = np.where(
         ~interior, "B", np.where(flat_edge, "F", np.where(theta < 0, "M", "V"))
     ).tolist()
@@ -221,7 +221,23 @@ def assign(
     return Materials(assignment, theta, rods, segments, perimeter, class_signs)
 
 
-def crease_class_signs(tess: Tessellation, theta: FloatArray) -> dict[str, str]:
+def held_flat(tess: Tessellation, perimeter: Perimeter = "none") -> NDArray[np.bool_]:
+    """(e,) bool: creases the solve holds at fold angle 0 (FOLD ``F``, membrane).
+
+    The triangulation spokes of truncated caps and, for the full perimeter, every
+    crease at a boundary apex (each boundary tuck is solved flat).
+    """
+    flat = np.isin(tess.edge_class, FLAT_CLASSES)
+    if perimeter == "full":
+        topo = tess.topo
+        boundary_apex = topo.boundary_vertex & (tess.vertex_kind == APEX)
+        flat |= topo.interior_edge & boundary_apex[topo.edges].any(axis=1)
+    return np.asarray(flat)
+
+
+def crease_class_signs(
+    tess: Tessellation, theta: FloatArray, flat: NDArray[np.bool_] | None = None
+) -> dict[str, str]:
     """The single assignment (``M`` / ``V``) of each crease class.
 
     Parameters
@@ -230,6 +246,8 @@ def crease_class_signs(tess: Tessellation, theta: FloatArray) -> dict[str, str]:
         The tessellation.
     theta : (e,) float
         Fold angle per edge (rad; boundary edges ignored).
+    flat : (e,) bool, optional
+        Creases held flat by the solve (not counted); default: the flat classes.
 
     Returns
     -------
@@ -238,11 +256,13 @@ def crease_class_signs(tess: Tessellation, theta: FloatArray) -> dict[str, str]:
         when it holds both (a star flipped).
     """
     interior = tess.topo.interior_edge
+    if flat is None:
+        flat = held_flat(tess)
     signs: dict[str, str] = {}
     for cls, name in enumerate(CLASS_NAMES):
         if cls in FLAT_CLASSES:
             continue
-        sel = interior & (tess.edge_class == cls)
+        sel = interior & ~flat & (tess.edge_class == cls)
         if not np.any(sel):
             continue
         mountains = int(np.sum(theta[sel] < 0))
@@ -256,14 +276,14 @@ def crease_class_signs(tess: Tessellation, theta: FloatArray) -> dict[str, str]:
     return signs
 
 
-def check_solved(tess: Tessellation, solved: ArrayLike) -> None:
+def check_solved(tess: Tessellation, solved: ArrayLike, perimeter: Perimeter = "none") -> None:
     """Raise :class:`WorkFailedError` when a solved state has a flipped star."""
     topo = tess.topo
     theta = np.zeros(len(topo.edges))
     theta[topo.interior_edge], _ = fold_angles(
         np.asanyarray(solved, dtype=np.float64), topo.hinge[topo.interior_edge]
     )
-    crease_class_signs(tess, theta)
+    crease_class_signs(tess, theta, held_flat(tess, perimeter))
 
 
 def outline_segments(

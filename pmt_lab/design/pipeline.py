@@ -6,6 +6,16 @@ One design from target to bitmap: tessellate, solve, unfold, assign materials, f
 material budget, rasterise. :func:`design` returns everything the exports need; it
 writes nothing.
 
+Full perimeter: first by the solve (boundary stars split into one tuck per gap, each
+held flat with its apex on the straight outline by fold-angle-0 and angle-sum-pi rows in
+the same Gauss–Newton solve, reached by continuation from the free-boundary solution);
+when that does not give a valid design, by construction (no boundary stars: the outline
+is rigid polygon edges and gap diagonals, ``l1 = lt`` edge by edge). ``Design.
+perimeter_method`` and ``perimeter_fallback`` record which and why. On the built-in
+targets the solve does not give one: flattening every boundary tuck leaves the
+neighbouring interior stars no developable state near the target (their diagonal
+triangles collapse, or a star flips), so construction is what they get.
+
 Budget fit: the developable states of a star-tuck tessellation form a family and the
 solver lands on the one nearest its start, so the initial apex offset selects the apex
 depth and with it the flat material (deeper tucks, more material). The pipeline
@@ -19,6 +29,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Literal
 
 import numpy as np
 
@@ -39,6 +50,13 @@ Progress = Callable[[str], None]
 
 #: Solves the apex-offset search may spend on the material budget.
 MAX_BUDGET_TRIALS = 7
+#: Continuation steps of the solve-based full perimeter.
+PERIMETER_STEPS = 4
+#: Apex offset (mean edges) of the solve-based full perimeter when none is given.
+FULL_SOLVE_OFFSET = 0.6
+
+FullMethod = Literal["auto", "solve", "construction"]
+FULL_METHODS: tuple[FullMethod, ...] = ("auto", "solve", "construction")
 
 
 @dataclass(frozen=True)
@@ -74,6 +92,10 @@ class DesignParameters:
     truncate, twist_deg
         Truncated interior stars (cap size as a fraction of the edge; 0 = plain star)
         and the cap's twist, degrees; see :class:`TessellationParameters`.
+    full_method
+        Full perimeter: ``solve`` (split boundary tucks held flat by the solve; an
+        error when that gives no valid design), ``construction`` (no boundary stars)
+        or ``auto`` (solve, falling back to construction, the reason recorded).
     """
 
     perimeter: Perimeter = "none"
@@ -90,8 +112,13 @@ class DesignParameters:
     boundary_chain_ratio: float = 0.72
     truncate: float = 0.0
     twist_deg: float = 0.0
+    full_method: FullMethod = "auto"
 
     def __post_init__(self) -> None:
+        if self.full_method not in FULL_METHODS:
+            raise BadInputError(
+                f"full_method must be one of {FULL_METHODS}, got {self.full_method!r}"
+            )
         if not 0.5 <= self.budget_fill <= 1.0:
             raise BadInputError(f"budget_fill must be in [0.5, 1], got {self.budget_fill}")
         if not 0.0 < self.boundary_chain_ratio < 1.0:
@@ -119,6 +146,8 @@ class Design:
     apex_offset: float
     budget_trials: list[tuple[float, float]]
     timings: dict[str, float]
+    perimeter_method: str = "solve"
+    perimeter_fallback: str | None = None
 
     @property
     def lcd_size(self) -> tuple[float, float]:
@@ -140,7 +169,7 @@ class Design:
 def _solve_at(
     target: Target, params: DesignParameters, offset: float, chain: float | None
 ) -> tuple[Tessellation, SolveResult, FlatPattern]:
-    # the full perimeter drops the boundary stars: the outline is then rigid rod edges
+    # full perimeter by construction: no boundary stars, the outline is rigid rod edges
     boundary_stars = params.perimeter != "full"
     tess = tessellation_mod.build(
         target,
@@ -154,6 +183,40 @@ def _solve_at(
     )
     result = solve(tess, options)
     check_solved(tess, result.vertices)  # a flipped star counts as a failed solve
+    flat = unfold(result.vertices, tess.topo)
+    return tess, result, flat
+
+
+def solve_full_perimeter(
+    target: Target, params: DesignParameters, offset: float
+) -> tuple[Tessellation, SolveResult, FlatPattern]:
+    """The full perimeter by the solve, at one apex offset.
+
+    Split boundary stars (one tuck per boundary gap); first solved with the boundary
+    apexes free, then the perimeter rows (fold angle 0 on each boundary tuck's crease,
+    angle sum pi at its apex: the tuck flat, its apex on the straight outline) are
+    brought in by continuation. Raises :class:`WorkFailedError` when that does not
+    converge, flips a star or does not unfold.
+    """
+    tess = tessellation_mod.build(
+        target,
+        TessellationParameters(
+            params.shrink,
+            offset,
+            True,
+            params.truncate,
+            params.twist_deg,
+            split_boundary_stars=True,
+        ),
+    )
+    limit = float(np.radians(params.max_fold_angle_deg))
+    free = solve(tess, SolverOptions(max_fold_angle=limit))
+    options = SolverOptions(
+        max_fold_angle=limit, full_perimeter=True, perimeter_steps=PERIMETER_STEPS
+    )
+    result = solve(tess, options, start=free.vertices)
+    result.iterations += free.iterations
+    check_solved(tess, result.vertices, "full")
     flat = unfold(result.vertices, tess.topo)
     return tess, result, flat
 
@@ -292,7 +355,25 @@ def design(target: Target, params: DesignParameters, progress: Progress | None =
             f"({panel[0]:.1f} × {panel[1]:.1f} mm)"
         )
     t0 = time.perf_counter()
-    if params.apex_offset is None:
+    method, fallback = "solve", None
+    if params.perimeter == "full":
+        method = "construction" if params.full_method == "construction" else "solve"
+    if params.perimeter == "full" and method == "solve":
+        offset = params.apex_offset if params.apex_offset is not None else FULL_SOLVE_OFFSET
+        say(f"solving the full perimeter (boundary tucks flat) at apex offset {offset:.2f}")
+        try:
+            tess, solution, flat = solve_full_perimeter(target, params, offset)
+            trials = [(offset, _ratio(target, flat, params.ratios))]
+        except WorkFailedError as exc:
+            if params.full_method == "solve":
+                raise
+            fallback = f"the solve gave no valid design ({exc})"
+            logger.warning("full perimeter by construction: %s", fallback)
+            say("full perimeter by the solve failed: falling back to construction")
+            method = "construction"
+    if params.perimeter == "full" and method == "solve":
+        pass  # solved above
+    elif params.apex_offset is None:
         say("solving for developability and the material budget")
         offset, tess, solution, flat, trials = fit_budget(target, params, progress)
     else:
@@ -344,4 +425,6 @@ def design(target: Target, params: DesignParameters, progress: Progress | None =
         apex_offset=offset,
         budget_trials=trials,
         timings=timings,
+        perimeter_method=method if params.perimeter == "full" else "solve",
+        perimeter_fallback=fallback,
     )

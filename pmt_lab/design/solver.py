@@ -74,8 +74,14 @@ class SolverOptions:
         Fold-angle limit (rad) enforced as an active set; a fold that passed through
         ±180° (facets through each other) is pulled back to this limit too.
     full_perimeter
-        Add fold angle 0 on the creases of boundary stars and a straight outline at
-        boundary apexes (the full perimeter: outline segment length = target length).
+        Add fold angle 0 on the creases at boundary apexes and angle sum pi at them
+        (the full perimeter: each boundary tuck flat with its apex on the straight
+        outline, so outline segment length = target length); see
+        :meth:`Problem.perimeter`.
+    perimeter_steps
+        Full perimeter from a start that does not meet its rows (the free-boundary
+        solution): continuation in this many solves, the perimeter rows' goals moving
+        linearly from their values at the start to 0 / pi (1: straight to them).
     apex_depth
         When set, a soft term pulls every apex to this depth behind its target vertex
         (along the target's vertex normal, mean-edge units). The developable states form
@@ -99,6 +105,7 @@ class SolverOptions:
     kkt_regularisation: float = 1e-10
     max_fold_angle: float = np.radians(178.0)
     full_perimeter: bool = False
+    perimeter_steps: int = 1
     apex_depth: float | None = None
     depth_weight: float = 1.0
     boundary_chain_ratio: float | None = None
@@ -106,6 +113,8 @@ class SolverOptions:
     def __post_init__(self) -> None:
         if self.max_iterations < 1:
             raise BadInputError(f"max_iterations must be >= 1, got {self.max_iterations}")
+        if self.perimeter_steps < 1:
+            raise BadInputError(f"perimeter_steps must be >= 1, got {self.perimeter_steps}")
         if not 0.0 < self.step_clamp <= 1.0:
             raise BadInputError(f"step_clamp must be in (0, 1], got {self.step_clamp}")
         if self.boundary_chain_ratio is not None and not 0.0 < self.boundary_chain_ratio < 1.0:
@@ -210,6 +219,9 @@ class Problem:
         at_apex = boundary_apex[self.crease_hinge[:, 0]] | boundary_apex[self.crease_hinge[:, 1]]
         self.perimeter_creases = np.flatnonzero(at_apex)
         self.active: set[int] = set()
+        #: Subtracted from the perimeter rows (fold rows, then angle sums) while a
+        #: continuation moves their goals; ``None`` once at the goals.
+        self.perimeter_shift: FloatArray | None = None
         # the two outline neighbours of each boundary apex (ends of its outline segment)
         bedges = topo.edges[~topo.interior_edge]
         ends = []
@@ -217,13 +229,6 @@ class Problem:
             nb = bedges[(bedges == apex).any(axis=1)].reshape(-1)
             ends.append(nb[nb != apex])
         self.segment_ends = np.asarray(ends, dtype=np.int64).reshape(-1, 2)
-        x0n = self.normalise(tess.vertices)
-        d0 = x0n[self.segment_ends[:, 1]] - x0n[self.segment_ends[:, 0]]
-        # the two cross-product components that stay independent: drop the axis along d
-        drop = np.argmax(np.abs(d0), axis=1) if len(d0) else np.zeros(0, np.int64)
-        self.keep_axes = np.asarray(
-            [[k for k in range(3) if k != dk] for dk in drop.tolist()], dtype=np.int64
-        ).reshape(-1, 2)
         # target-fit candidates: the target faces around each corner's face
         self.corner_ids = tess.corners
         self.candidates = _candidate_faces(tess)
@@ -317,44 +322,27 @@ class Problem:
         height = 0.5 * c * np.sqrt(1.0 / ratio**2 - 1.0)
         return np.asarray(mid + height[:, None] * u)
 
-    def collinear(
+    def perimeter(
         self, x: FloatArray, jacobian: bool = True
-    ) -> tuple[FloatArray, tuple[IntArray, IntArray, FloatArray] | None]:
-        """Boundary apex on the 3D line through its outline segment's ends (2 rows each).
+    ) -> list[tuple[FloatArray, tuple[IntArray, IntArray, FloatArray] | None]]:
+        """The full perimeter's rows: fold angle 0 on every crease at a boundary apex
+        and angle sum pi at the apex.
 
-        ``c = (t - a) x (b - a)`` vanishes exactly when ``t`` is on the line; ``c`` is
-        always normal to ``b - a``, so two of its components (those not along the
-        segment's dominant axis) are independent rows.
+        The fold rows make each boundary tuck planar; in that plane the angle sum pi
+        puts the apex on the straight line through its two outline corners, so the
+        outline segment corner -> apex -> corner is straight and as long in the flat
+        pattern as in 3D (``l1 = lt``). Both rows keep a full-rank Jacobian at the
+        solution; "apex on the line" + angle sum would not (the angle sum of a tuck whose
+        apex is on the line is at its minimum pi there, so its gradient vanishes).
         """
-        t_id = self.boundary_apexes
-        a_id, b_id = self.segment_ends[:, 0], self.segment_ends[:, 1]
-        ta = x[t_id] - x[a_id]
-        d = x[b_id] - x[a_id]
-        c = np.cross(ta, d)
-        k = np.arange(len(t_id))
-        residual = np.concatenate([c[k, self.keep_axes[:, 0]], c[k, self.keep_axes[:, 1]]])
-        if not jacobian:
-            return residual, None
-
-        def skew(w: FloatArray) -> FloatArray:
-            out = np.zeros((len(w), 3, 3))
-            out[:, 0, 1], out[:, 0, 2] = -w[:, 2], w[:, 1]
-            out[:, 1, 0], out[:, 1, 2] = w[:, 2], -w[:, 0]
-            out[:, 2, 0], out[:, 2, 1] = -w[:, 1], w[:, 0]
-            return out
-
-        d_t = -skew(d)  # dc/dt
-        d_b = skew(ta)  # dc/db
-        d_a = -d_t - d_b
-        rows, cols, vals = [], [], []
-        for block, axes in enumerate((self.keep_axes[:, 0], self.keep_axes[:, 1])):
-            row = block * len(t_id) + k
-            for ids, jac in ((t_id, d_t), (a_id, d_a), (b_id, d_b)):
-                for dim in range(3):
-                    rows.append(row)
-                    cols.append(3 * ids + dim)
-                    vals.append(jac[k, axes, dim])
-        return residual, (np.concatenate(rows), np.concatenate(cols), np.concatenate(vals))
+        ids = self.perimeter_creases
+        fold = self.fold_rows(x, ids, np.zeros(len(ids)), jacobian)
+        straight = self._angle_sum(x, self.boundary_apexes, np.pi, jacobian)
+        if self.perimeter_shift is not None:
+            shift = self.perimeter_shift
+            fold = (fold[0] - shift[: len(ids)], fold[1])
+            straight = (straight[0] - shift[len(ids) :], straight[1])
+        return [fold, straight]
 
     def fold_rows(
         self, x: FloatArray, crease_ids: IntArray, goal: FloatArray, jacobian: bool = True
@@ -385,8 +373,7 @@ class Problem:
             ids = self.flat_creases
             blocks.append(self.fold_rows(x, ids, np.zeros(len(ids)), jacobian))
         if self.options.full_perimeter:
-            blocks.append(self.collinear(x, jacobian))
-            blocks.append(self._angle_sum(x, self.boundary_apexes, np.pi, jacobian))
+            blocks.extend(self.perimeter(x, jacobian))
         if self.active:
             ids = np.asarray(sorted(self.active), dtype=np.int64)
             goal = self.crease_sign[ids] * self.options.max_fold_angle
@@ -485,6 +472,79 @@ def solve(
     t0 = time.perf_counter()
     problem = Problem(tess, options)
     x = problem.normalise(tess.vertices if start is None else start)
+    iterations = 0
+    history: list[float] = []
+    if options.full_perimeter and options.perimeter_steps > 1:
+        # continuation: the perimeter rows' goals move from where the start is to 0 / pi
+        begin = np.concatenate([r for r, _ in problem.perimeter(x, False)])
+        for step in range(1, options.perimeter_steps):
+            problem.perimeter_shift = (1.0 - step / options.perimeter_steps) * begin
+            x, used, converged, part = _iterate(problem, x)
+            iterations += used
+            history += part
+            if not converged:
+                _fail(problem, x, f"perimeter continuation step {step}/{options.perimeter_steps}")
+        problem.perimeter_shift = None
+    x, used, converged, part = _iterate(problem, x)
+    iterations += used
+    history += part
+    if not converged:
+        _fail(problem, x, f"{options.max_iterations} iterations")
+    dev, rig, perimeter = _residuals(problem, x)
+    distance, _ = problem.fit(x)
+    result = SolveResult(
+        vertices=problem.denormalise(x),
+        iterations=iterations,
+        developability_residual=dev,
+        rigidity_residual=rig,
+        perimeter_residual=perimeter,
+        fit_rms=float(np.sqrt(np.mean(distance**2)) * problem.scale),
+        fit_max=float(np.max(np.abs(distance)) * problem.scale),
+        active_limits=len(problem.active),
+        seconds=time.perf_counter() - t0,
+        history=history,
+    )
+    logger.info(
+        "solved in %d iterations (%.2f s): developability %.2e rad, fit rms %.3f mm",
+        result.iterations,
+        result.seconds,
+        result.developability_residual,
+        result.fit_rms,
+    )
+    return result
+
+
+def _residuals(problem: Problem, x: FloatArray) -> tuple[float, float, float]:
+    """Max absolute developability (rad), rigidity and perimeter (rad) residuals."""
+    dev, _ = problem.developability(x, jacobian=False)
+    rig, _ = problem.rigidity(x, jacobian=False)
+    perimeter = 0.0
+    if problem.options.full_perimeter:
+        rows = [r for r, _ in problem.perimeter(x, False)]
+        perimeter = float(np.max(np.abs(np.concatenate([*rows, [0.0]]))))
+    dev_max = float(np.max(np.abs(dev))) if len(dev) else 0.0
+    return dev_max, float(np.max(np.abs(rig))), perimeter
+
+
+def _fail(problem: Problem, x: FloatArray, where: str) -> None:
+    dev, rig, perimeter = _residuals(problem, x)
+    raise WorkFailedError(
+        f"solver did not converge in {where}: developability residual {dev:.3e} rad, "
+        f"rigidity {rig:.3e}, perimeter {perimeter:.3e} rad (try a smaller shrink or a "
+        "deeper apex offset)"
+    )
+
+
+def _iterate(problem: Problem, x: FloatArray) -> tuple[FloatArray, int, bool, list[float]]:
+    """Gauss–Newton iterations from ``x`` (normalised) until the hard rows are met.
+
+    Returns
+    -------
+    x, iterations, converged, history
+        Final state, iterations used, whether the hard rows were met, and the max
+        absolute hard residual after each iteration.
+    """
+    options = problem.options
     n = 3 * problem.n
     corner_cols = (3 * problem.corner_ids[:, None] + np.arange(3)).reshape(-1)
     history: list[float] = []
@@ -575,42 +635,8 @@ def solve(
             # hard rows met and the soft fit has settled (or its budget is spent)
             converged = True
             break
-    dev, _ = problem.developability(x, jacobian=False)
-    rig, _ = problem.rigidity(x, jacobian=False)
-    if options.full_perimeter:
-        line, _ = problem.collinear(x, False)
-        straight, _ = problem._angle_sum(x, problem.boundary_apexes, np.pi, False)
-        perimeter = float(np.max(np.abs(np.concatenate([line, straight, [0.0]]))))
-    else:
-        perimeter = 0.0
-    dev_max = float(np.max(np.abs(dev))) if len(dev) else 0.0
-    if not converged and not (history and history[-1] <= tol.constraint):
-        raise WorkFailedError(
-            f"solver did not converge in {options.max_iterations} iterations: "
-            f"developability residual {dev_max:.3e} rad, rigidity {float(np.max(np.abs(rig))):.3e},"
-            f" perimeter {perimeter:.3e} rad (try a smaller shrink or a deeper apex offset)"
-        )
-    distance, _ = problem.fit(x)
-    result = SolveResult(
-        vertices=problem.denormalise(x),
-        iterations=iteration,
-        developability_residual=dev_max,
-        rigidity_residual=float(np.max(np.abs(rig))),
-        perimeter_residual=perimeter,
-        fit_rms=float(np.sqrt(np.mean(distance**2)) * problem.scale),
-        fit_max=float(np.max(np.abs(distance)) * problem.scale),
-        active_limits=len(problem.active),
-        seconds=time.perf_counter() - t0,
-        history=history,
-    )
-    logger.info(
-        "solved in %d iterations (%.2f s): developability %.2e rad, fit rms %.3f mm",
-        result.iterations,
-        result.seconds,
-        result.developability_residual,
-        result.fit_rms,
-    )
-    return result
+    converged = converged or bool(history and history[-1] <= tol.constraint)
+    return x, iteration, converged, history
 
 
 __all__ = ["CLASS_SIGN", "Problem", "SolveResult", "SolverOptions", "solve"]

@@ -19,6 +19,11 @@ Crease classes (they decide mountain/valley, see :mod:`pmt_lab.design.materials`
 vertex, ``FAR_SPOKE`` apex to a corner at the neighbouring vertex, ``GAP_DIAGONAL``
 corner to corner across the gap.
 
+Split boundary stars (``split_boundary_stars``, the full perimeter): a boundary vertex
+gets one apex per interior edge instead of one shared partial star, so each boundary
+tuck is the wall and diagonal of one gap, between two consecutive corners on the
+outline.
+
 Truncated star (``truncate > 0``, interior vertices only): the apex becomes a flat cap
 whose corners are ``t(v) + truncate * R(w - v)`` for each neighbour w (R: rotation by
 ``twist`` about the vertex normal). The tucks hang from the cap corners, a triangle
@@ -78,20 +83,22 @@ class TessellationParameters:
         Initial apex depth behind the surface in units of the mean edge length at the
         vertex (> 0); the solver then sets the depth that makes the star developable.
     boundary_stars
-        Give boundary target vertices a star. Without them (the full perimeter) the
-        interior edges at a boundary vertex get only the half tuck of their interior
-        end, and the outline consists of surface-polygon edges and gap diagonals only:
-        vertex (> 0); the solver then sets the depth that makes the star developable.
-    boundary_stars
-        Give boundary target vertices a star. Without them (the full perimeter) the
-        interior edges at a boundary vertex get only the half tuck of their interior
-        end, and the outline consists of surface-polygon edges and gap diagonals only:
-        rigid mountain edges whose flat length equals their 3D length.
+        Give boundary target vertices a star. Without them the interior edges at a
+        boundary vertex get only the half tuck of their interior end, and the outline
+        consists of surface-polygon edges and gap diagonals only: rigid mountain edges
+        whose flat length equals their 3D length (the full perimeter's fallback).
     truncate
         Cap size of truncated interior stars as a fraction of the edge (0: plain star,
         < 0.5).
     twist_deg
         Rotation of the cap corners about the vertex normal, degrees (|twist| < 60).
+    split_boundary_stars
+        With boundary stars: one apex per interior edge at a boundary vertex instead of
+        one shared partial star, so every boundary tuck is a two-triangle fan between
+        two consecutive corners (the full perimeter, which solves each of them flat with
+        its apex on the outline; with a shared apex the corners between its tucks
+        cannot stay developable once the outline is straight). A split apex starts
+        behind the midpoint of its two outline corners at the star's depth.
     """
 
     shrink: float = 0.2
@@ -99,6 +106,7 @@ class TessellationParameters:
     boundary_stars: bool = True
     truncate: float = 0.0
     twist_deg: float = 0.0
+    split_boundary_stars: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 < self.shrink < 0.5:
@@ -190,8 +198,12 @@ def build(target: Target, parameters: TessellationParameters | None = None) -> T
     interior = ttopo.interior_edge
     has_star = np.zeros(len(tv), dtype=bool)
     has_star[ttopo.edges[interior].reshape(-1)] = True
+    split = np.zeros(len(tv), dtype=bool)
     if not parameters.boundary_stars:
         has_star &= ~ttopo.boundary_vertex
+    elif parameters.split_boundary_stars:
+        split = has_star & ttopo.boundary_vertex
+        has_star &= ~split
     apex_index = np.full(len(tv), -1, dtype=np.int64)
     apex_index[has_star] = 3 * m + np.arange(int(has_star.sum()))
 
@@ -232,6 +244,25 @@ def build(target: Target, parameters: TessellationParameters | None = None) -> T
         if caps:
             vertices_list.append(np.asarray(caps))
             kind_list.append(np.full(len(caps), CAP, np.int64))
+    first_split = sum(len(v) for v in vertices_list)
+    split_apexes: list[FloatArray] = []
+    split_index: dict[tuple[int, int], int] = {}
+    if np.any(split):
+        corners_flat = corners.reshape(-1, 3)
+        for (a, b, _, _), (f0, f1) in zip(
+            ttopo.hinge[interior], ttopo.edges_faces[interior], strict=True
+        ):
+            for v, w, p_face, q_face in ((b, a, f0, f1), (a, b, f1, f0)):
+                if not split[v]:
+                    continue
+                bpv = corners_flat[corner_pos[(int(p_face), int(v))]]
+                bqv = corners_flat[corner_pos[(int(q_face), int(v))]]
+                depth = parameters.offset * mean_edge[v] * normals[v]
+                split_index[(int(v), int(w))] = first_split + len(split_apexes)
+                split_apexes.append(0.5 * (bpv + bqv) - depth)
+                target_list.append(np.array([v]))
+        vertices_list.append(np.asarray(split_apexes))
+        kind_list.append(np.full(len(split_apexes), APEX, np.int64))
     vertices = np.concatenate(vertices_list)
     vertex_kind = np.concatenate(kind_list)
     vertex_target = np.concatenate(target_list).astype(np.int64)
@@ -253,7 +284,8 @@ def build(target: Target, parameters: TessellationParameters | None = None) -> T
     ):
         # face f0 holds a -> b, face f1 holds b -> a
         for v, w, p_face, q_face in ((b, a, f0, f1), (a, b, f1, f0)):
-            t = cap_index.get((int(v), int(w)), int(apex_index[v]))
+            key = (int(v), int(w))
+            t = split_index.get(key, cap_index.get(key, int(apex_index[v])))
             if t < 0:
                 continue  # boundary vertex without a star
             bpv = corner_pos[(int(p_face), int(v))]

@@ -104,6 +104,7 @@ def test_cli_design_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> 
         "seconds",
     } <= set(payload)
     assert payload["printer"] == "photon-mono-2"
+    assert payload["perimeter_method"] == "solve" and payload["perimeter_fallback"] is None
     assert payload["solver"]["developability_residual_rad"] < 1e-9
     assert set(payload["files"]) == {"png", "fold", "svg", "job", "report"}
     for key in ("png", "fold", "svg", "job", "report"):

@@ -77,13 +77,21 @@ def _random_problem(seed: int, full: bool) -> tuple[Problem, np.ndarray]:
     shrink = float(rng.uniform(0.2, 0.45))
     truncate = float(rng.choice([0.0, 0.15, 0.25]))
     params = TessellationParameters(
-        shrink, float(rng.uniform(0.3, 0.8)), True, truncate, float(rng.uniform(-20, 20))
+        shrink,
+        float(rng.uniform(0.3, 0.8)),
+        True,
+        truncate,
+        float(rng.uniform(-20, 20)),
+        split_boundary_stars=full and bool(rng.integers(2)),
     )
     tess = tessellation.build(target, params)
     problem = Problem(tess, SolverOptions(full_perimeter=full))
     x = problem.normalise(tess.vertices) + rng.normal(scale=0.02, size=tess.vertices.shape)
     # a few active fold-limit rows too
     problem.active = set(rng.choice(len(problem.creases), size=4, replace=False).tolist())
+    if full and rng.integers(2):  # mid-continuation: the perimeter rows' goals shifted
+        k = len(problem.perimeter_creases) + len(problem.boundary_apexes)
+        problem.perimeter_shift = rng.normal(scale=0.1, size=k)
     return problem, x
 
 

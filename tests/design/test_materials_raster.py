@@ -183,6 +183,7 @@ def test_printer_profiles() -> None:
 
 def test_full_perimeter_segments_keep_their_length() -> None:
     d = small_design("gyroid", "full")
+    assert d.perimeter_method == "construction"  # the solve gives no valid design here
     assert not np.any((d.tessellation.vertex_kind == 1) & d.tessellation.topo.boundary_vertex)
     for seg in d.materials.segments:
         assert seg.l1 == pytest.approx(seg.lt, rel=1e-9)  # l1 = lt: rigid outline edges
