@@ -4,8 +4,14 @@ Shrink ratios (``--ratios``): ``auto`` takes Table 2 of the specimens measured i
 configured database when it holds enough of them, else the paper's values (a missing
 database file is not created for this); ``calibration`` insists on the database's;
 ``paper`` forces the paper's. The ratios used and where they came from go into the
-JSON output and ``design.json``. ``--sample ID`` (or ``--store``) stores the design and
-its files in the sample database.
+JSON output and ``design.json``.
+
+Storing: when a database is configured — a ``database.url`` that is not SQLite, or a
+SQLite file that exists (the embedded default included; a missing file is not created
+for this) — the design is stored in it with its files, unless ``--no-store``.
+``--store`` stores even when the SQLite file does not exist yet (it is created) and
+``--sample ID`` also attaches the design to a sample. The files are written first; when
+storing then fails they stay where they are and the command exits 1 saying so.
 """
 
 from __future__ import annotations
@@ -33,6 +39,7 @@ if TYPE_CHECKING:
     from pmt_lab.db import Database
     from pmt_lab.db.repository import Actor
     from pmt_lab.design.frames import ShrinkRatios
+    from pmt_lab.design.pipeline import Design as DesignResult
 
 RATIO_SOURCES = ("auto", "calibration", "paper")
 
@@ -88,7 +95,15 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "(label or id)",
     )
     parser.add_argument(
-        "--store", action="store_true", help="store the design in the database (no sample)"
+        "--store",
+        action="store_true",
+        help="store the design in the database even if its SQLite file does not exist yet "
+        "(a configured database stores it anyway)",
+    )
+    parser.add_argument(
+        "--no-store",
+        action="store_true",
+        help="do not store the design in the configured database (files only)",
     )
     parser.add_argument(
         "--correct",
@@ -144,10 +159,24 @@ def _shrink_ratios(
     return ratios
 
 
+def _storing(args: argparse.Namespace, exists: bool, where: str) -> tuple[bool, str | None]:
+    """Whether to store the design, and why not when not."""
+    if args.no_store:
+        if args.sample is not None or args.store:
+            raise BadInputError("--no-store contradicts --sample/--store: give one of them")
+        return False, "--no-store"
+    if args.sample is not None or args.store:
+        return True, None
+    if exists:
+        return True, None
+    return False, f"no database at {where}"
+
+
 def run(args: argparse.Namespace) -> int:
-    """Run one design and write its files; store it when asked."""
+    """Run one design and write its files; store it when a database is configured."""
     exists, where = _database_exists(args)
-    wants_db = args.sample is not None or args.store or args.ratios == "calibration"
+    store, _ = _storing(args, exists, where)
+    wants_db = store or args.ratios == "calibration"
     if not (wants_db or (exists and args.ratios == "auto")):
         return _run(args, None, None, None, where, exists)
     from pmt_lab.records import check_sample
@@ -163,6 +192,39 @@ def run(args: argparse.Namespace) -> int:
         return _run(args, db, actor, sample, where, True)
     finally:
         db.dispose()
+
+
+def _store(
+    db: Database,
+    actor: Actor,
+    result: DesignResult,
+    files: dict[str, str | None],
+    sample: tuple[int, str] | None,
+    perimeter: str,
+    out_dir: Path,
+    where: str,
+) -> int:
+    """Store the written design; a failure keeps the files and says where they are."""
+    from sqlalchemy.exc import SQLAlchemyError
+
+    from pmt_lab.errors import WorkFailedError
+    from pmt_lab.records import store_design
+
+    try:
+        return store_design(
+            db,
+            actor,
+            result,
+            files,
+            sample_id=None if sample is None else sample[0],
+            perimeter=perimeter,
+        )
+    except (SQLAlchemyError, OSError) as exc:
+        raise WorkFailedError(
+            f"the design was written to {out_dir} but storing it in {where} failed "
+            f"({type(exc).__name__}: {exc}); the files are kept — fix the database and run "
+            "again, or use --no-store"
+        ) from exc
 
 
 def _run(
@@ -239,22 +301,16 @@ def _run(
         result = correction.design
     out_dir = Path(args.out) if args.out else Path(f"design-{name}")
     files = write_all(result, out_dir)
+    store, store_note = _storing(args, exists, where)
     design_id = None
-    if db is not None and actor is not None and (sample is not None or args.store):
-        from pmt_lab.records import store_design
-
-        design_id = store_design(
-            db,
-            actor,
-            result,
-            files,
-            sample_id=None if sample is None else sample[0],
-            perimeter=params.perimeter,
-        )
+    if store and db is not None and actor is not None:
+        design_id = _store(db, actor, result, files, sample, params.perimeter, out_dir, where)
         progress(
-            f"stored design {design_id}"
+            f"stored design {design_id} in {where}"
             + ("" if sample is None else f" and attached it to sample {sample[1]}")
         )
+    elif store_note:
+        progress(f"not stored: {store_note}")
     seconds = time.perf_counter() - start
     w, h = result.lcd_size
     summary: dict[str, object] = {
@@ -275,6 +331,9 @@ def _run(
         "shrink_ratios": ratios.to_dict(),
         "design_id": design_id,
         "sample": None if sample is None else sample[1],
+        "stored": design_id is not None,
+        "database": where if design_id is not None else None,
+        "store_note": store_note,
     }
     if correction is not None:
         summary["correction"] = {

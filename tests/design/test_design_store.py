@@ -1,4 +1,5 @@
-"""``pmt-lab design --sample/--store`` and shrink ratios from the database's calibration."""
+"""Storing designs (by default in a configured database, ``--no-store``, ``--store``,
+``--sample``) and shrink ratios from the database's calibration."""
 
 from __future__ import annotations
 
@@ -103,9 +104,11 @@ def test_ratios_come_from_the_calibration_and_can_be_forced_to_the_paper(
     assert "n = 4" in ratios["note"] and "lab.sqlite" in ratios["note"]
     report = json.loads(Path(cal["files"]["report"]).read_text())
     assert report["shrink_ratios"] == ratios  # recorded with the design
-    assert cal["design_id"] is None  # not stored without --sample / --store
+    assert isinstance(cal["design_id"], int) and cal["stored"]  # a configured database
     code, paper, _ = _run(
-        ["saddle", *SMALL, "--db", url, "--ratios", "paper", "--out", str(tmp_path / "p")], capsys
+        ["saddle", *SMALL, "--db", url, "--ratios", "paper", "--no-store"]
+        + ["--out", str(tmp_path / "p")],
+        capsys,
     )
     assert code == 0
     assert paper["shrink_ratios"]["source"] == "paper"
@@ -147,8 +150,94 @@ def test_without_a_database_the_paper_is_used_and_no_file_is_created(
     assert code == 0
     assert payload["shrink_ratios"]["source"] == "paper"
     assert "no database" in payload["shrink_ratios"]["note"]
-    assert payload["design_id"] is None
+    assert payload["design_id"] is None and payload["stored"] is False
+    assert payload["store_note"].startswith("no database at")
     assert not missing.exists()
+
+
+def _designs(url: str) -> list[Design]:
+    db = open_database(load_settings(None, {"database.url": url}).settings)
+    try:
+        with db.read() as session:
+            return list(session.scalars(select(Design)).all())
+    finally:
+        db.dispose()
+
+
+def test_a_configured_database_stores_the_design_by_default(
+    url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "d"
+    code, payload, err = _run(["dome", *SMALL, "--db", url, "--out", str(out)], capsys)
+    assert code == 0, err
+    assert payload["stored"] is True and payload["store_note"] is None
+    assert payload["database"] == url and payload["sample"] is None
+    (row,) = _designs(url)
+    assert row.id == payload["design_id"]
+    assert set(row.files) == {"png", "fold", "svg", "job", "report"}
+    assert "stored design" in err
+
+
+def test_the_embedded_default_database_counts_as_configured(
+    isolated_station: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    settings = load_settings(None, {}).settings
+    default = settings.database_url()
+    assert main(["batches", "create", "PF-9"]) == 0  # creates the embedded SQLite file
+    assert Path(str(default.database)).exists()
+    capsys.readouterr()
+    code, payload, err = _run(["dome", *SMALL, "--out", str(tmp_path / "d")], capsys)
+    assert code == 0, err
+    assert payload["stored"] is True and isinstance(payload["design_id"], int)
+
+
+def test_no_store_skips_storing_and_contradicting_flags_are_bad_input(
+    url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "d"
+    code, payload, err = _run(
+        ["dome", *SMALL, "--db", url, "--no-store", "--out", str(out)], capsys
+    )
+    assert code == 0, err
+    assert payload["stored"] is False and payload["design_id"] is None
+    assert payload["store_note"] == "--no-store"
+    assert _designs(url) == []
+    for flags in (["--store"], ["--sample", "PF-1-01"]):
+        code, _, err = _run(["dome", *SMALL, "--db", url, "--no-store", *flags], capsys)
+        assert code == 2 and "--no-store contradicts" in err
+
+
+def test_store_creates_a_missing_database_file(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    path = tmp_path / "new.sqlite"
+    url = f"sqlite:///{path}"
+    code, payload, err = _run(
+        ["dome", *SMALL, "--db", url, "--store", "--out", str(tmp_path / "d")], capsys
+    )
+    assert code == 0, err
+    assert path.exists() and payload["stored"] is True
+    assert [r.id for r in _designs(url)] == [payload["design_id"]]
+
+
+def test_a_failure_to_store_keeps_the_files_and_says_so(
+    url: str, tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from sqlalchemy.exc import OperationalError
+
+    import pmt_lab.records
+
+    def broken(*args: Any, **kwargs: Any) -> int:
+        raise OperationalError("INSERT INTO design", {}, Exception("database is locked"))
+
+    monkeypatch.setattr(pmt_lab.records, "store_design", broken)
+    out = tmp_path / "d"
+    code, _, err = _run(["dome", *SMALL, "--db", url, "--out", str(out)], capsys)
+    assert code == 1
+    assert f"written to {out}" in err and "database is locked" in err and "--no-store" in err
+    for name in ("design.png", "design.fold", "design.svg", "design.json"):
+        assert (out / name).is_file()
+    assert _designs(url) == []
 
 
 def test_impossible_calibration_is_refused_with_a_hint() -> None:
