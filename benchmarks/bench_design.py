@@ -43,4 +43,9 @@ def main() -> list[tuple[str, float, str]]:
                 (f"{tag} pattern height", h, "mm"),
                 (f"{tag} pattern/target diagonal ratio", result.pattern_ratio, ""),
             ]
+            if perimeter == "full":
+                # 1: by the solve (boundary tucks flat), 0: by construction (the fallback)
+                rows.append(
+                    (f"{tag} perimeter by the solve", float(result.perimeter_method == "solve"), "")
+                )
     return rows
