@@ -221,6 +221,39 @@ def solve_full_perimeter(
     return tess, result, flat
 
 
+Solved = tuple[float, Tessellation, SolveResult, FlatPattern, list[tuple[float, float]]]
+
+
+def _try_full_solve(
+    target: Target, params: DesignParameters, say: Progress
+) -> tuple[Solved | None, str | None]:
+    """The full perimeter by the solve, or ``None`` and why not (``full_method="auto"``).
+
+    With ``full_method="solve"`` a failure is raised instead. The solve runs at the given
+    apex offset or :data:`FULL_SOLVE_OFFSET` (no budget search: each attempt costs a
+    continuation); a searched design must also meet the material budget.
+    """
+    offset = params.apex_offset if params.apex_offset is not None else FULL_SOLVE_OFFSET
+    say(f"solving the full perimeter (boundary tucks flat) at apex offset {offset:.2f}")
+    try:
+        tess, solution, flat = solve_full_perimeter(target, params, offset)
+        ratio = _ratio(target, flat, params.ratios)
+        limit = params.ratios.budget_ratio
+        if params.apex_offset is None and ratio > limit:
+            raise WorkFailedError(
+                f"material budget: pattern/target diagonal ratio {ratio:.3f} exceeds "
+                f"1/s = {limit:.3f}"
+            )
+    except WorkFailedError as exc:
+        if params.full_method == "solve":
+            raise
+        reason = f"the solve gave no valid design ({exc})"
+        logger.info("full perimeter by construction: %s", reason)
+        say("full perimeter by the solve gave no valid design: by construction instead")
+        return None, reason
+    return (offset, tess, solution, flat, [(offset, ratio)]), None
+
+
 def _ratio(target: Target, flat: FlatPattern, ratios: ShrinkRatios) -> float:
     extent = np.ptp(design_to_lcd(flat.vertices, ratios), axis=0)
     return pattern_ratio((float(extent[0]), float(extent[1])), target.diagonal)
@@ -356,23 +389,14 @@ def design(target: Target, params: DesignParameters, progress: Progress | None =
         )
     t0 = time.perf_counter()
     method, fallback = "solve", None
+    solved: Solved | None = None
     if params.perimeter == "full":
-        method = "construction" if params.full_method == "construction" else "solve"
-    if params.perimeter == "full" and method == "solve":
-        offset = params.apex_offset if params.apex_offset is not None else FULL_SOLVE_OFFSET
-        say(f"solving the full perimeter (boundary tucks flat) at apex offset {offset:.2f}")
-        try:
-            tess, solution, flat = solve_full_perimeter(target, params, offset)
-            trials = [(offset, _ratio(target, flat, params.ratios))]
-        except WorkFailedError as exc:
-            if params.full_method == "solve":
-                raise
-            fallback = f"the solve gave no valid design ({exc})"
-            logger.warning("full perimeter by construction: %s", fallback)
-            say("full perimeter by the solve failed: falling back to construction")
-            method = "construction"
-    if params.perimeter == "full" and method == "solve":
-        pass  # solved above
+        method = "construction"
+        if params.full_method != "construction":
+            solved, fallback = _try_full_solve(target, params, say)
+            method = "solve" if solved is not None else "construction"
+    if solved is not None:
+        offset, tess, solution, flat, trials = solved
     elif params.apex_offset is None:
         say("solving for developability and the material budget")
         offset, tess, solution, flat, trials = fit_budget(target, params, progress)
@@ -425,6 +449,6 @@ def design(target: Target, params: DesignParameters, progress: Progress | None =
         apex_offset=offset,
         budget_trials=trials,
         timings=timings,
-        perimeter_method=method if params.perimeter == "full" else "solve",
+        perimeter_method=method,
         perimeter_fallback=fallback,
     )
