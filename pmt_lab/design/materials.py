@@ -18,7 +18,10 @@ boundary apex: a *segment* of flat length ``l1`` whose ends are ``lt`` apart in 
   see :mod:`pmt_lab.design.frames`, so in design-frame terms
   ``k = (lt / l1 - s / r) / (1 - s / r)``); segments needing ``k`` outside [0, 1] are
   flagged and clamped.
-* ``full``: every segment and every outline edge is rod: one closed ring.
+* ``full``: every segment and every outline edge is rod: one closed ring. By the solve
+  the boundary tucks are flat (their creases ``F``, see :func:`held_flat`) with the
+  apex on the straight outline, so ``l1 = lt``; by construction the outline has no
+  boundary apexes at all.
 """
 
 from __future__ import annotations
@@ -94,7 +97,8 @@ class Segment:
     ----------
     vertices : (k,) int
         Outline vertices of the segment in outline order: corner, boundary apex, corner
-        (with boundary stars) or the two ends of a rigid outline edge (full perimeter).
+        (with boundary stars, split or not) or the two ends of a rigid outline edge (full
+        perimeter by construction).
     l1
         Flat (design-frame) chain length, mm.
     lt

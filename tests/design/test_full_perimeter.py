@@ -89,3 +89,22 @@ def test_perimeter_continuation_reaches_the_rows() -> None:
     problem = Problem(d.tessellation, SolverOptions(full_perimeter=True))
     rows = problem.perimeter(problem.normalise(d.solution.vertices), False)
     assert all(np.max(np.abs(r)) < 1e-9 for r, _ in rows)
+
+
+def test_perimeter_rows_keep_full_rank_at_the_solution() -> None:
+    """Fold 0 + angle sum pi stay independent where they are met (Gauss–Newton converges
+    quadratically); the earlier "apex on the line + angle sum pi" pair had a vanishing
+    angle-sum gradient there."""
+    d = _solved_full()
+    problem = Problem(d.tessellation, SolverOptions(full_perimeter=True))
+    x = problem.normalise(d.solution.vertices)
+    rows = problem.perimeter(x, True)
+    k = sum(len(r) for r, _ in rows)
+    jac = np.zeros((k, 3 * problem.n))
+    offset = 0
+    for r, coo in rows:
+        assert coo is not None
+        np.add.at(jac, (coo[0] + offset, coo[1]), coo[2])
+        offset += len(r)
+    singular = np.linalg.svd(jac, compute_uv=False)
+    assert singular.min() > 1e-3 * singular.max()
