@@ -77,7 +77,7 @@ def _store_paths(
     }
 
 
-def _mesh_bytes(vertices: Any, faces: Any) -> bytes:
+def mesh_ply_bytes(vertices: Any, faces: Any) -> bytes:
     """A binary PLY of a mesh (for the target mesh kept with a design)."""
     import trimesh
 
@@ -119,47 +119,95 @@ def store_design(
     design_id : int
         The new Design row's id.
     """
-    report = json.loads(Path(str(files["report"])).read_text(encoding="utf-8"))
     target = result.target
+    return store_design_files(
+        db,
+        actor,
+        target.name,
+        mesh_ply_bytes(target.vertices, target.faces),
+        result.parameters.printer,
+        files,
+        sample_id=sample_id,
+        perimeter=perimeter,
+    )
+
+
+def store_design_files(
+    db: Database,
+    actor: Actor,
+    target_name: str,
+    target_ply: bytes | None,
+    printer: str,
+    files: Mapping[str, str | None],
+    *,
+    sample_id: int | None,
+    perimeter: str | None,
+) -> int:
+    """Store a design from its written files (what a design worker process hands back).
+
+    Parameters
+    ----------
+    db, actor
+        As in :func:`store_design`.
+    target_name
+        The target's name (built-in name or file stem).
+    target_ply
+        The target mesh as PLY bytes (:func:`mesh_ply_bytes`), kept in the file store so
+        evaluations can use the exact mesh, or ``None``.
+    printer
+        Printer profile name the job was written for.
+    files
+        The written files by role; ``report`` (design.json) is required.
+    sample_id, perimeter
+        As in :func:`store_design`.
+
+    Returns
+    -------
+    design_id : int
+    """
+    if not files.get("report"):
+        raise BadInputError("a stored design needs its design.json (files['report'])")
+    report = json.loads(Path(str(files["report"])).read_text(encoding="utf-8"))
+    parameters = report.get("parameters", {})
     with db.write() as session:
+        sample = None
+        if sample_id is not None:
+            sample = session.get(Sample, sample_id)
+            if sample is None:
+                raise BadInputError(f"no sample with id {sample_id} in the database")
         hashes = _store_paths(session, db, files, "design")
-        mesh_hash = store_file(
-            session,
-            db.store,
-            _mesh_bytes(target.vertices, target.faces),
-            "design-target",
-            f"{target.name}.ply",
+        mesh_hash = (
+            store_file(session, db.store, target_ply, "design-target", f"{target_name}.ply")
+            if target_ply is not None
+            else None
         )
         row = Design(
-            target=target.name,
+            target=target_name,
             target_mesh_hash=mesh_hash,
-            parameters=report.get("parameters", {}),
+            parameters=parameters,
             shrink_ratios=report.get("shrink_ratios", {}),
-            printer_profile=result.parameters.printer,
+            printer_profile=printer,
             files=hashes,
             operator=actor.operator,
             station=actor.station,
         )
         session.add(row)
         session.flush()
-        if sample_id is not None:
-            sample = session.get(Sample, sample_id)
-            if sample is None:
-                raise BadInputError(f"no sample with id {sample_id} in the database")
+        if sample is not None:
             sample.design_id = row.id
-            record_event(
-                session,
-                actor,
-                "design.attached",
-                {
-                    "design_id": row.id,
-                    "target": target.name,
-                    "perimeter": perimeter,
-                    "files": hashes,
-                },
-                sample_id=sample_id,
-            )
-        logger.info("stored design %d (%s) for sample %s", row.id, target.name, sample_id)
+        record_event(
+            session,
+            actor,
+            "design.attached" if sample is not None else "design.created",
+            {
+                "design_id": row.id,
+                "target": target_name,
+                "perimeter": perimeter or parameters.get("perimeter"),
+                "files": hashes,
+            },
+            sample_id=sample_id,
+        )
+        logger.info("stored design %d (%s) for sample %s", row.id, target_name, sample_id)
         return row.id
 
 

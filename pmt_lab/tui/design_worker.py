@@ -31,6 +31,7 @@ def compute_design(target_name: str, perimeter: str, printer: str, out_dir: str)
     from pmt_lab.design.pipeline import DesignParameters, design
     from pmt_lab.design.targets import builtin_target
     from pmt_lab.errors import BadInputError
+    from pmt_lab.records import mesh_ply_bytes
 
     if target_name not in TARGETS:
         raise BadInputError(f"target {target_name!r}: use {', '.join(TARGETS)}")
@@ -39,9 +40,12 @@ def compute_design(target_name: str, perimeter: str, printer: str, out_dir: str)
     params = DesignParameters(perimeter=perimeter, printer=printer)  # type: ignore[arg-type]
     result = design(builtin_target(target_name), params)
     files = write_all(result, Path(out_dir))
+    target_ply = Path(out_dir) / f"{result.target.name}-target.ply"
+    target_ply.write_bytes(mesh_ply_bytes(result.target.vertices, result.target.faces))
     return {
         "files": {role: str(path) for role, path in files.items() if path},
         "target": result.target.name,
+        "target_mesh": str(target_ply),
         "iterations": result.solution.iterations,
     }
 

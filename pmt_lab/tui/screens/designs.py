@@ -24,9 +24,10 @@ from textual.binding import Binding, BindingType
 from textual.containers import Horizontal, Vertical
 from textual.widgets import DataTable, Static
 
+from pmt_lab import records
 from pmt_lab.db import Database
 from pmt_lab.db.models import Design
-from pmt_lab.db.repository import Actor, find_sample, record_event, store_file
+from pmt_lab.db.repository import Actor, find_sample
 from pmt_lab.errors import BadInputError
 from pmt_lab.tui.design_worker import PERIMETERS, TARGETS, compute_design, compute_in_child
 from pmt_lab.tui.dialogs import FormDialog
@@ -81,44 +82,27 @@ def design_pixels(db: Database, design: Design) -> NDArray[np.bool_] | None:
 def store_design(
     db: Database, actor: Actor, computed: dict[str, Any], printer: str, sample_label: str = ""
 ) -> dict[str, Any]:
-    """Store a computed design's files and row; attach it to ``sample_label`` if given."""
+    """Store a design the worker computed; attach it to ``sample_label`` if given."""
+    sample_id = None
+    if sample_label:
+        with db.read() as session:
+            sample = find_sample(session, sample_label)
+            if sample is None:
+                raise BadInputError(f"no sample {sample_label!r}")
+            sample_id = sample.id
     files: dict[str, str] = computed["files"]
+    mesh = computed.get("target_mesh")
+    design_id = records.store_design_files(
+        db,
+        actor,
+        computed["target"],
+        Path(mesh).read_bytes() if mesh else None,
+        printer,
+        files,
+        sample_id=sample_id,
+        perimeter=None,
+    )
     report = json.loads(Path(files["report"]).read_text())
-    with db.write() as session:
-        sample = find_sample(session, sample_label) if sample_label else None
-        if sample_label and sample is None:
-            raise BadInputError(f"no sample {sample_label!r}")
-        hashes = {
-            role: store_file(
-                session, db.store, Path(path).read_bytes(), f"design-{role}", Path(path).name
-            )
-            for role, path in files.items()
-        }
-        row = Design(
-            target=computed["target"],
-            parameters=report.get("parameters", {}),
-            shrink_ratios=report.get("shrink_ratios", {}),
-            printer_profile=printer,
-            files=hashes,
-            operator=actor.operator,
-            station=actor.station,
-        )
-        session.add(row)
-        session.flush()
-        if sample is not None:
-            sample.design_id = row.id
-        record_event(
-            session,
-            actor,
-            "design.attached" if sample is not None else "design.created",
-            {
-                "design_id": row.id,
-                "target": computed["target"],
-                "perimeter": report.get("parameters", {}).get("perimeter"),
-            },
-            sample_id=sample.id if sample is not None else None,
-        )
-        design_id = row.id
     return {
         "design_id": design_id,
         "pattern_size_mm": report.get("pattern_size_mm"),
