@@ -141,17 +141,28 @@ def surface_moments(
     """
     v = np.asanyarray(vertices, dtype=np.float64)
     f = np.asanyarray(faces, dtype=np.int64)
-    tri = v[f]
     # Centre first for numerical accuracy.
     shift = v.mean(axis=0)
-    tri = tri - shift
-    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    # One coordinate at a time, corners gathered from contiguous columns: no (m, 3, 3)
+    # corner array (a 1 M-vertex scan's is 150 MB, and gathering it dominated).
+    columns = [np.ascontiguousarray(v[:, i] - shift[i]) for i in range(3)]
+    corner_ids = np.ascontiguousarray(f.T)
+    x0, x1, x2 = [[c[corner_ids[k]] for c in columns] for k in range(3)]
+    e1 = [x1[i] - x0[i] for i in range(3)]
+    e2 = [x2[i] - x0[i] for i in range(3)]
+    nx = e1[1] * e2[2] - e1[2] * e2[1]
+    ny = e1[2] * e2[0] - e1[0] * e2[2]
+    nz = e1[0] * e2[1] - e1[1] * e2[0]
+    area = 0.5 * np.sqrt(nx * nx + ny * ny + nz * nz)
     total = float(area.sum())
-    s = tri.sum(axis=1)
-    first = (area[:, None] * s).sum(axis=0) / (3.0 * total)
-    # Σ_m A_m Σ_k x_mk x_mkᵀ + Σ_m A_m s_m s_mᵀ as two BLAS products (an einsum over
-    # millions of faces is an order of magnitude slower).
-    second = np.einsum("m,mki,mkj->ij", area, tri, tri) + np.einsum("m,mi,mj->ij", area, s, s)
+    s = np.stack([x0[i] + x1[i] + x2[i] for i in range(3)])  # (3, m)
+    first = (s @ area) / (3.0 * total)
+    # Σ_m A_m Σ_k x_mk x_mkᵀ = Σ_v w_v x_v x_vᵀ with w_v the area of the faces at v, and
+    # Σ_m A_m s_m s_mᵀ: two BLAS products (an einsum over millions of faces is an order
+    # of magnitude slower).
+    w = np.bincount(corner_ids.ravel(), weights=np.tile(area, 3), minlength=len(v))
+    centred = np.stack(columns, axis=1)
+    second = (centred.T * w) @ centred + (s * area) @ s.T
     second /= 12.0 * total
     covariance = second - np.outer(first, first)
     return first + shift, covariance, total

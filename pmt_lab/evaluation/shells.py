@@ -52,12 +52,20 @@ def boundary_edges(faces: ArrayLike) -> NDArray[np.int64]:
     Returns
     -------
     edges : (b, 2) int
-      Vertex index pairs, each sorted.
+      Vertex index pairs, each sorted, in lexicographic order.
     """
     f = np.asanyarray(faces, dtype=np.int64)
-    edges = np.sort(np.vstack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]), axis=1)
-    unique, counts = np.unique(edges, axis=0, return_counts=True)
-    return np.asarray(unique[counts == 1], dtype=np.int64)
+    if f.size == 0:
+        return np.zeros((0, 2), dtype=np.int64)
+    edges = np.vstack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    n = int(f.max()) + 1
+    # One int64 key per edge, ordered as (lo, hi) rows: a 1-D sort instead of
+    # np.unique(axis=0), which sorts rows as opaque records and is ten times slower.
+    key = np.sort(edges.min(axis=1) * n + edges.max(axis=1))
+    starts = np.flatnonzero(np.r_[True, key[1:] != key[:-1]])
+    counts = np.diff(np.r_[starts, len(key)])
+    single = key[starts[counts == 1]]
+    return np.column_stack([single // n, single % n]).astype(np.int64)
 
 
 def distance_to_segments(
@@ -124,11 +132,12 @@ def edge_distance_euclidean(
 ) -> NDArray[np.float64]:
     """Straight-line distance from points on the target to its free edge, mm (exact).
 
-    With ``faces`` (the face each point lies on) the search is done per face: for a
-    face with centroid ``c`` and corner radius ``R``, the boundary segment nearest to any
-    point of the face lies within ``e(c) + 2R`` of ``c`` (the distance to the edge is
-    1-Lipschitz), so each point is compared with that short candidate list only; the
-    result is still exact. Without ``faces``, `distance_to_segments` is used.
+    With ``faces`` (the face each point lies on) the search is done per face: each face
+    gets the short list of boundary segments that can be nearest to some point of it
+    (`_face_candidates`: a distance band around the centroid, then a convexity test
+    that drops every segment provably farther than the centroid's nearest one over the
+    whole face), and each point is compared with its face's list only; the result is
+    still exact. Without ``faces``, `distance_to_segments` is used.
 
     Parameters
     ----------
@@ -157,6 +166,126 @@ def edge_distance_euclidean(
     return _edge_distance_by_face(v, f, p, face_of, a, b)
 
 
+def _segment_offset(
+    q: NDArray[np.float64],
+    a: NDArray[np.float64],
+    ab: NDArray[np.float64],
+    inv_l2: NDArray[np.float64],
+) -> NDArray[np.float64]:
+    """``q - closest point of segment (a, a + ab)``, row by row, (n, 3) mm."""
+    rel = q - a
+    t = np.clip(np.einsum("ij,ij->i", rel, ab) * inv_l2, 0.0, 1.0)
+    return np.asarray(rel - t[:, None] * ab, dtype=np.float64)
+
+
+def _face_candidates(
+    tri: NDArray[np.float64],
+    a: NDArray[np.float64],
+    seg_ab: NDArray[np.float64],
+    inv_l2: NDArray[np.float64],
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """For each face, the boundary segments that can be nearest to some point of it.
+
+    Three exact filters, each keeping every segment that can be nearest somewhere on the
+    face (``c`` the centroid, ``R`` the corner radius, ``e`` the edge distance, ``s0``
+    the segment nearest to ``c``):
+
+    1. a ball query over segment midpoints of radius ``u + 2R + L/2`` (``u >= e(c)`` the
+       distance to the segment of the nearest midpoint, ``L`` the longest segment);
+    2. the band ``d(c, s) <= e(c) + 2R`` (``d(p, s) >= d(c, s) - R`` and
+       ``e(p) <= e(c) + R`` for ``p`` on the face);
+    3. the convexity test: the distance to a segment is convex, so on the face
+       ``d(x, s) >= d(c, s) + g_s · (x - c)`` (its tangent plane at ``c``, ``g_s`` the
+       unit gradient) and ``d(x, s0) <= Σ β_k d(v_k, s0)`` (``β`` the barycentric
+       coordinates of ``x``); both bounds are linear in ``β``, so if the first exceeds
+       the second at all three corners ``v_k``, ``s`` is farther than ``s0`` everywhere
+       on the face and never nearest.
+
+    The band alone keeps every segment within ``2R`` of the nearest, which near the
+    middle of a round film is a large part of the rim (distances to the rim vary only
+    quadratically around the nearest point); the convexity test cuts that about six-fold
+    on the benchmark dome. A small slack (1e-9 relative) keeps rounding on the safe side.
+
+    Parameters
+    ----------
+    tri : (u, 3, 3) float
+      Face corners, mm.
+    a, seg_ab : (s, 3) float
+      Segment starts and directions (end - start), mm.
+    inv_l2 : (s,) float
+      ``1 / |ab|²`` (0 for a zero-length segment), mm⁻².
+
+    Returns
+    -------
+    counts : (u,) int
+      Candidates per face (at least one).
+    flat : (sum(counts),) int
+      Segment indices, face by face.
+    """
+    u = len(tri)
+    centre = tri.mean(axis=1)
+    offsets = tri - centre[:, None]  # (u, 3, 3): corner - centroid
+    radius = np.linalg.norm(offsets, axis=2).max(axis=1)
+    half = float(np.sqrt(1.0 / inv_l2[inv_l2 > 0.0].min())) / 2.0 if (inv_l2 > 0).any() else 0.0
+    tree = cKDTree(a + seg_ab / 2.0)
+    _, near_ = tree.query(centre, k=1, workers=-1)
+    near = np.asarray(near_, dtype=np.int64)
+    upper = np.linalg.norm(_segment_offset(centre, a[near], seg_ab[near], inv_l2[near]), axis=1)
+    reach = (upper + 2.0 * radius + half) * (1.0 + 1e-9) + 1e-9
+    lists = tree.query_ball_point(centre, reach, workers=-1)
+    counts = np.fromiter((len(x) for x in lists), dtype=np.int64, count=u)
+    flat = np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=int(counts.sum()))
+    owner = np.repeat(np.arange(u), counts)
+
+    # 2. The band, with exact centroid-to-segment distances.
+    gap = _segment_offset(centre[owner], a[flat], seg_ab[flat], inv_l2[flat])  # c - q_s
+    dc = np.sqrt(np.einsum("ij,ij->i", gap, gap))
+    first = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    e_centre = np.minimum.reduceat(dc, first)
+    at_min = np.flatnonzero(dc == e_centre[owner])
+    s0 = flat[at_min[np.r_[True, owner[at_min][1:] != owner[at_min][:-1]]]]
+    keep = np.flatnonzero(dc <= ((e_centre + 2.0 * radius) * (1.0 + 1e-9) + 1e-9)[owner])
+    flat, owner, gap, dc = flat[keep], owner[keep], gap[keep], dc[keep]
+
+    # 3. The convexity test against s0, corner by corner.
+    corner_s0 = np.stack(
+        [
+            np.linalg.norm(_segment_offset(tri[:, k], a[s0], seg_ab[s0], inv_l2[s0]), axis=1)
+            for k in range(3)
+        ],
+        axis=1,
+    )  # (u, 3): d(v_k, s0)
+    inv_dc = np.divide(1.0, dc, out=np.zeros_like(dc), where=dc > 0.0)
+    margin = np.full(len(dc), np.inf)
+    for k in range(3):
+        tangent = dc + np.einsum("ij,ij->i", gap, offsets[owner, k]) * inv_dc
+        np.minimum(margin, tangent - corner_s0[owner, k], out=margin)
+    # A segment through the centroid (dc = 0) has no tangent plane there: kept.
+    needed = (margin <= 1e-9 * (1.0 + dc)) | (dc <= 0.0)
+    flat, owner = flat[needed], owner[needed]
+    return np.bincount(owner, minlength=u).astype(np.int64), flat.astype(np.int64)
+
+
+def _chunks(width_sorted: NDArray[np.int64], budget: int = 262_144) -> list[tuple[int, int]]:
+    """Split points sorted by candidate count into ``[lo, hi)`` runs of about
+    ``budget`` (point, candidate) pairs each, padded to the run's widest point."""
+    n = len(width_sorted)
+    runs = []
+    lo = 0
+    while lo < n:
+        # Largest hi with (hi - lo) * width_sorted[hi - 1] <= budget, at least 256 points.
+        good, bad = min(lo + 256, n), n + 1
+        while bad - good > 1:
+            mid = (good + bad) // 2
+            if (mid - lo) * int(width_sorted[mid - 1]) <= budget:
+                good = mid
+            else:
+                bad = mid
+        runs.append((lo, good))
+        lo = good
+    return runs
+
+
 def _edge_distance_by_face(
     v: NDArray[np.float64],
     f: NDArray[np.int64],
@@ -167,34 +296,21 @@ def _edge_distance_by_face(
 ) -> NDArray[np.float64]:
     """Exact edge distance of points on known faces, by per-face candidate lists.
 
-    For a face with centroid ``c`` and corner radius ``R`` and a point ``p`` on it,
-    ``d(p, s) >= d(c, s) - R`` for every segment ``s`` and ``e(p) <= e(c) + R``, so the
-    nearest segment to ``p`` is among those with ``d(c, s) <= e(c) + 2R`` (exact
-    point–segment distance from the centroid, a tighter list than a midpoint search).
-    Each point is then compared with its face's list only. The kernel works on one
-    coordinate plane at a time (contiguous (points, candidates) arrays, no (…, 3)
-    temporaries), in chunks split over two threads.
+    The lists come from `_face_candidates`; each point is then compared with its
+    face's list only, with the same arithmetic as `distance_to_segments`. The kernel
+    works on one coordinate plane at a time (contiguous (points, candidates) arrays, no
+    (…, 3) temporaries), in chunks of similar width split over two threads.
     """
-    used, inverse = np.unique(face_of, return_inverse=True)
-    tri = v[f[used]]
-    centre = tri.mean(axis=1)
-    radius = np.linalg.norm(tri - centre[:, None], axis=2).max(axis=1)
-    e_centre = distance_to_segments(centre, a, b)
+    present = np.zeros(len(f), dtype=bool)
+    present[face_of] = True
+    used = np.flatnonzero(present)
+    remap = np.zeros(len(f), dtype=np.int64)
+    remap[used] = np.arange(len(used))
+    inverse = remap[face_of]  # index into `used` of each point's face
     seg_ab = b - a
     seg_l2 = np.einsum("ij,ij->i", seg_ab, seg_ab)
-    half = float(np.sqrt(seg_l2.max())) / 2.0
     inv_l2 = np.divide(1.0, seg_l2, out=np.zeros_like(seg_l2), where=seg_l2 > 0.0)
-    limit = (e_centre + 2.0 * radius) * (1.0 + 1e-9) + 1e-9
-    lists = cKDTree((a + b) / 2.0).query_ball_point(centre, limit + half, workers=-1)
-    counts = np.fromiter((len(x) for x in lists), dtype=np.int64, count=len(lists))
-    flat = np.fromiter(chain.from_iterable(lists), dtype=np.int64, count=int(counts.sum()))
-    owner = np.repeat(np.arange(len(used)), counts)
-    rel = centre[owner] - a[flat]
-    t = np.clip(np.einsum("ij,ij->i", rel, seg_ab[flat]) * inv_l2[flat], 0.0, 1.0)
-    dc = np.linalg.norm(rel - t[:, None] * seg_ab[flat], axis=1)
-    keep = dc <= limit[owner]
-    flat, owner = flat[keep], owner[keep]
-    counts = np.bincount(owner, minlength=len(used))
+    counts, flat = _face_candidates(v[f[used]], a, seg_ab, inv_l2)
     start = np.concatenate([[0], np.cumsum(counts)[:-1]])
     # Candidate data laid out slot by slot (one gather per point and plane), plus one
     # padding slot: a zero-length segment far away (finite, so no inf - inf).
@@ -202,7 +318,6 @@ def _edge_distance_by_face(
     slot_a = [np.append(a[flat, i], far) for i in range(3)]
     slot_ab = [np.append(seg_ab[flat, i], 0.0) for i in range(3)]
     slot_inv = np.append(inv_l2[flat], 0.0)
-    slot_l2 = np.append(np.where(inv_l2[flat] > 0.0, seg_l2[flat], 0.0), 0.0)
     pad = len(flat)
 
     out = np.empty(len(p))
@@ -210,32 +325,27 @@ def _edge_distance_by_face(
     width_of = counts[inverse]
     order = np.argsort(width_of, kind="stable")
     width_sorted = width_of[order]
-    chunks = []
-    lo = 0
-    while lo < len(order):
-        width = int(width_sorted[min(lo + 4095, len(order) - 1)])
-        hi = min(len(order), lo + max(4096, 500_000 // max(width, 1)))
-        chunks.append((order[lo:hi], int(width_sorted[hi - 1])))
-        lo = hi
 
-    def run(job: tuple[NDArray[np.int64], int]) -> None:
-        chunk, width = job
+    def run(run_: tuple[int, int]) -> None:
+        lo, hi = run_
+        chunk = order[lo:hi]
         face = inverse[chunk]
-        cols = np.arange(width)
+        cols = np.arange(int(width_sorted[hi - 1]))
         pos = np.where(cols < counts[face][:, None], start[face][:, None] + cols, pad)
-        dot = np.zeros(pos.shape)
-        rr = np.zeros(pos.shape)
+        rel = [p[chunk, i][:, None] - slot_a[i][pos] for i in range(3)]
+        ab = [slot_ab[i][pos] for i in range(3)]
+        t = np.clip((rel[0] * ab[0] + rel[1] * ab[1] + rel[2] * ab[2]) * slot_inv[pos], 0.0, 1.0)
+        # |rel - t ab|² from the offset itself, not |rel|² - t (2 rel·ab - t |ab|²): that
+        # cancels to ~1e-16 mm² for points on the free edge, i.e. a distance of 1e-8 mm.
+        d2 = np.zeros(pos.shape)
         for i in range(3):
-            r = p[chunk, i][:, None] - slot_a[i][pos]
-            dot += r * slot_ab[i][pos]
-            rr += r * r
-        t = np.clip(dot * slot_inv[pos], 0.0, 1.0)
-        d2 = rr - t * (2.0 * dot - t * slot_l2[pos])
-        out[chunk] = np.sqrt(np.maximum(d2.min(axis=1), 0.0))
+            r = rel[i] - t * ab[i]
+            d2 += r * r
+        out[chunk] = np.sqrt(d2.min(axis=1))
 
     # numpy releases the GIL in the heavy array operations: two threads, two cores.
     with ThreadPoolExecutor(max_workers=2) as pool:
-        list(pool.map(run, chunks))
+        list(pool.map(run, _chunks(width_sorted)))
     return out
 
 

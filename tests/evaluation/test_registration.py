@@ -73,6 +73,25 @@ def test_surface_moments_are_exact_and_ignore_vertex_density() -> None:
     assert variances[0] >= variances[1] >= variances[2]
 
 
+def test_surface_moments_equal_the_per_triangle_formula() -> None:
+    """The vertex-weighted BLAS form equals the textbook per-triangle sum, on a curved,
+    tilted, far-from-origin surface with an unreferenced vertex."""
+    mesh = synthetic.asymmetric_patch(spacing=1.5)
+    turn = Rotation.from_rotvec([0.4, -0.9, 0.3]).as_matrix()
+    vertices = np.vstack([mesh.vertices @ turn.T + [120.0, -40.0, 75.0], [[1e3, 0.0, 0.0]]])
+    faces = np.asarray(mesh.faces)
+    tri = vertices[faces]
+    area = 0.5 * np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1)
+    s = tri.sum(axis=1)
+    centroid = (area[:, None] * s).sum(axis=0) / (3.0 * area.sum())
+    second = np.einsum("m,mki,mkj->ij", area, tri, tri) + np.einsum("m,mi,mj->ij", area, s, s)
+    cov = second / (12.0 * area.sum()) - np.outer(centroid, centroid)
+    got_centroid, got_cov, got_area = surface_moments(vertices, faces)
+    assert got_area == pytest.approx(area.sum(), rel=1e-12)
+    np.testing.assert_allclose(got_centroid, centroid, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got_cov, cov, rtol=0, atol=1e-8)
+
+
 @settings(max_examples=50, deadline=None, derandomize=True)
 @given(
     rotvec=st.tuples(*[st.floats(-3.0, 3.0)] * 3),

@@ -113,20 +113,50 @@ def test_empty_shells_in_between_are_kept() -> None:
     "surface",
     [
         synthetic.spherical_cap(20.0, 8.0, spacing=1.5),
+        synthetic.spherical_cap(20.8, 9.0, spacing=0.5),
+        synthetic.saddle(20.0, spacing=1.0),
         synthetic.asymmetric_patch(30.0, spacing=1.5),
     ],
 )
 def test_per_face_edge_distance_equals_the_plain_search(surface: object) -> None:
     """The per-face candidate lists (the fast path) give the exact answer of the plain
-    certified segment search, including points near the outline's medial axis."""
+    certified segment search, including points near the outline's medial axis (a dome's
+    apex, where the whole rim is nearly equidistant) and the faces' corners and edge
+    midpoints, where the convexity test that shortens the lists is tight."""
     import trimesh
 
     assert isinstance(surface, trimesh.Trimesh)
     rng = np.random.default_rng(4)
     faces = rng.integers(0, len(surface.faces), 20_000)
     w = rng.dirichlet([1.0, 1.0, 1.0], len(faces))
+    w[:3000] = np.eye(3)[rng.integers(0, 3, 3000)]  # corners
+    w[3000:6000] = np.roll([[0.5, 0.5, 0.0]], rng.integers(0, 3), axis=1)  # edge midpoints
     tri = np.asarray(surface.vertices)[np.asarray(surface.faces)[faces]]
     points = np.einsum("nk,nkd->nd", w, tri)
+    near_apex = np.linalg.norm(np.asarray(surface.vertices)[:, :2], axis=1).argmin()
+    apex_faces = np.flatnonzero((np.asarray(surface.faces) == near_apex).any(axis=1))
+    faces = np.concatenate([faces, np.repeat(apex_faces, 50)])
+    w_apex = rng.dirichlet([1.0, 1.0, 1.0], 50 * len(apex_faces))
+    points = np.vstack(
+        [
+            points,
+            np.einsum(
+                "nk,nkd->nd",
+                w_apex,
+                np.asarray(surface.vertices)[np.asarray(surface.faces)[faces[20_000:]]],
+            ),
+        ]
+    )
     fast = edge_distance_euclidean(surface, points, faces)
     plain = edge_distance_euclidean(surface, points)
     np.testing.assert_allclose(fast, plain, rtol=0, atol=1e-12)
+
+
+def test_boundary_edges_are_the_edges_used_once() -> None:
+    """Sorted pairs in lexicographic order; an edge shared by three faces is not free."""
+    mesh = synthetic.asymmetric_patch(30.0, spacing=1.5)
+    faces = np.vstack([np.asarray(mesh.faces), [[0, 1, len(mesh.vertices)]]])
+    edges = np.sort(np.vstack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    unique, counts = np.unique(edges, axis=0, return_counts=True)
+    np.testing.assert_array_equal(boundary_edges(faces), unique[counts == 1])
+    assert boundary_edges(np.zeros((0, 3), dtype=np.int64)).shape == (0, 2)
