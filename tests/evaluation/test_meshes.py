@@ -10,7 +10,7 @@ import trimesh
 
 from pmt_lab.errors import BadInputError
 from pmt_lab.evaluation import evaluate, synthetic
-from pmt_lab.evaluation.meshes import check_scale, clean_mesh, load_mesh
+from pmt_lab.evaluation.meshes import check_scale, clean_mesh, face_areas, load_mesh
 
 
 def _write(mesh: trimesh.Trimesh, path: Path) -> Path:
@@ -171,3 +171,13 @@ def test_merge_shortcut_defers_to_trimesh_for_duplicates_and_unreferenced() -> N
     np.testing.assert_array_equal(np.asarray(cleaned.vertices), ref_v)
     np.testing.assert_array_equal(np.asarray(cleaned.faces), ref_f)
     assert report.vertices == len(dome.vertices)
+
+
+def test_face_areas_equal_the_cross_product_formula() -> None:
+    rng = np.random.default_rng(3)
+    vertices = rng.normal(size=(500, 3)) * 20.0 + 100.0
+    faces = rng.integers(0, 500, (2000, 3))
+    tri = vertices[faces]
+    cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    expected = 0.5 * np.linalg.norm(cross, axis=1)
+    np.testing.assert_allclose(face_areas(vertices, faces), expected, rtol=1e-14, atol=0)
