@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import time
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -36,8 +37,8 @@ from pmt_lab.evaluation.registration import (
 )
 from pmt_lab.evaluation.shells import (
     EdgeMetric,
+    FreeEdge,
     Shell,
-    edge_distance_euclidean,
     edge_distance_geodesic,
     shell_profile,
 )
@@ -82,7 +83,9 @@ class EvaluationResult:
       Wall time of the evaluation.
     timings : dict of str -> float
       Wall time per stage (``import``, ``register``, ``verify``, ``deviation``,
-      ``shells``), s.
+      ``shells``), s. The target side (its import, closest-point index and free-edge
+      candidate lists) runs on a worker thread beside the scan's import and the
+      registration, so part of its work is counted in those stages.
     cpu_timings : dict of str -> float
       CPU time of the process per stage (all threads), s; on a shared machine the
       steadier figure (not in `as_dict`, which stays the CLI's JSON).
@@ -159,6 +162,31 @@ def prepare(mesh: MeshInput, role: str) -> tuple[trimesh.Trimesh, ImportReport]:
     return clean_mesh(load_mesh(path, role=role), role=role, source=str(path))
 
 
+@dataclass(frozen=True)
+class _Target:
+    """The cleaned target with its arrays (read once, on the worker) and index."""
+
+    mesh: trimesh.Trimesh
+    report: ImportReport
+    vertices: NDArray[np.float64]
+    faces: NDArray[np.int64]
+    index: TriangleIndex
+
+
+def _prepare_target(target: MeshInput, backend: Backend) -> _Target:
+    """Load and clean the target and build its closest-point index."""
+    mesh, report = prepare(target, "target")
+    tv = np.asarray(mesh.vertices, dtype=np.float64).view(np.ndarray)
+    tf = np.asarray(mesh.faces, dtype=np.int64).view(np.ndarray)
+    return _Target(mesh, report, tv, tf, TriangleIndex(tv, tf, backend=backend))
+
+
+def _free_edge(target_job: Future[_Target]) -> FreeEdge:
+    """The target's free edge with its per-face candidate lists built."""
+    target = target_job.result()
+    return FreeEdge(target.vertices, target.faces).prepare()
+
+
 def evaluate(
     scan: MeshInput,
     target: MeshInput,
@@ -215,57 +243,67 @@ def evaluate(
         cpu_timings[name] = cpu_now - cpu_mark
         mark, cpu_mark = now, cpu_now
 
-    scan_mesh, scan_report = prepare(scan, "scan")
-    target_mesh, target_report = prepare(target, "target")
-    check_scale(scan_report, target_report)
-    tv = np.asarray(target_mesh.vertices, dtype=np.float64)
-    tf = np.asarray(target_mesh.faces, dtype=np.int64)
-    sv = np.asarray(scan_mesh.vertices, dtype=np.float64)
-    sf = np.asarray(scan_mesh.faces, dtype=np.int64)
-    diagonal = target_report.diagonal_mm
-
-    index = TriangleIndex(tv, tf, backend=backend)
-    lap("import")
-    logger.info(
-        "registering %d scan vertices to %d target faces (%s backend)",
-        len(sv),
-        len(tf),
-        index.backend,
-    )
-    if pose is None:
-        reg = register(sv, sf, tv, tf, index=index, seed=seed)
-    else:
-        at_pose = index.query(pose.apply(sv))
-        reg = Registration(pose, (), -1, 0, float(at_pose.distance.mean()), 0.0, at_pose)
-    lap("register")
-    check = None
-    if verify:
-        logger.info("global pose search (differential evolution) ...")
-        check = verify_pose(sv, tv, index, reg.pose, seed=seed)
-        lap("verify")
-
-    moved = reg.pose.apply(sv)
-    # The registration's final score already queried every vertex at this pose.
-    found = reg.closest if reg.closest is not None else index.query(moved)
-    deviation = found.distance
-    signed = signed_deviation(moved, found, index)
-    stats = deviation_stats(deviation, signed, diagonal)
-    lap("deviation")
-    if stats.mean_pct > 100.0 * tol.max_mean_deviation_fraction and not allow_mismatch:
-        raise BadInputError(
-            f"scan {scan_report.source} does not match target {target_report.source}: after "
-            f"the best registration the mean deviation is {stats.mean_mm:.3g} mm "
-            f"({stats.mean_pct:.1f} % of the target's {diagonal:.3g} mm diagonal, limit "
-            f"{100.0 * tol.max_mean_deviation_fraction:g} %); is this a scan of this sample?"
-        )
-    if edge_metric == "euclidean":
-        edge = edge_distance_euclidean(target_mesh, found.points, found.face)
-    elif edge_metric == "geodesic":
-        edge = edge_distance_geodesic(target_mesh, found.points, found.face)
-    else:
+    if edge_metric not in ("euclidean", "geodesic"):
         raise ValueError(f"edge_metric must be 'euclidean' or 'geodesic', got {edge_metric!r}")
-    shells = shell_profile(edge, deviation, diagonal)
-    lap("shells")
+    # The target side depends on the target alone: it is prepared on a worker thread
+    # while this one imports the scan (numpy releases the GIL in both), and the free
+    # edge's candidate lists are built there during the registration.
+    pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pmt-eval-target")
+    try:
+        target_job = pool.submit(_prepare_target, target, backend)
+        edge_job = pool.submit(_free_edge, target_job) if edge_metric == "euclidean" else None
+        scan_mesh, scan_report = prepare(scan, "scan")
+        prepared = target_job.result()
+        target_mesh, target_report, index = prepared.mesh, prepared.report, prepared.index
+        check_scale(scan_report, target_report)
+        tv, tf = prepared.vertices, prepared.faces
+        sv = np.asarray(scan_mesh.vertices, dtype=np.float64)
+        sf = np.asarray(scan_mesh.faces, dtype=np.int64)
+        diagonal = target_report.diagonal_mm
+        lap("import")
+        logger.info(
+            "registering %d scan vertices to %d target faces (%s backend)",
+            len(sv),
+            len(tf),
+            index.backend,
+        )
+        if pose is None:
+            reg = register(sv, sf, tv, tf, index=index, seed=seed)
+        else:
+            at_pose = index.query(pose.apply(sv))
+            reg = Registration(pose, (), -1, 0, float(at_pose.distance.mean()), 0.0, at_pose)
+        lap("register")
+        check = None
+        if verify:
+            logger.info("global pose search (differential evolution) ...")
+            check = verify_pose(sv, tv, index, reg.pose, seed=seed)
+            lap("verify")
+
+        moved = reg.pose.apply(sv)
+        # The registration's final score already queried every vertex at this pose.
+        found = reg.closest if reg.closest is not None else index.query(moved)
+        deviation = found.distance
+        signed = signed_deviation(moved, found, index)
+        stats = deviation_stats(deviation, signed, diagonal)
+        lap("deviation")
+        if stats.mean_pct > 100.0 * tol.max_mean_deviation_fraction and not allow_mismatch:
+            raise BadInputError(
+                f"scan {scan_report.source} does not match target {target_report.source}: "
+                f"after the best registration the mean deviation is {stats.mean_mm:.3g} mm "
+                f"({stats.mean_pct:.1f} % of the target's {diagonal:.3g} mm diagonal, limit "
+                f"{100.0 * tol.max_mean_deviation_fraction:g} %); is this a scan of this "
+                "sample?"
+            )
+        if edge_job is not None:
+            edge = edge_job.result().distance(found.points, found.face)
+        else:
+            edge = edge_distance_geodesic(target_mesh, found.points, found.face)
+        shells = shell_profile(edge, deviation, diagonal)
+        lap("shells")
+    finally:
+        # On an error, whatever the worker has not started is dropped; its current job
+        # is waited for, so no evaluation work outlives the call.
+        pool.shutdown(wait=True, cancel_futures=True)
     aligned = trimesh.Trimesh(moved, sf, process=False, validate=False)
     seconds = time.perf_counter() - began
     logger.info(

@@ -132,12 +132,8 @@ def edge_distance_euclidean(
 ) -> NDArray[np.float64]:
     """Straight-line distance from points on the target to its free edge, mm (exact).
 
-    With ``faces`` (the face each point lies on) the search is done per face: each face
-    gets the short list of boundary segments that can be nearest to some point of it
-    (`_face_candidates`: a distance band around the centroid, then a convexity test
-    that drops every segment provably farther than the centroid's nearest one over the
-    whole face), and each point is compared with its face's list only; the result is
-    still exact. Without ``faces``, `distance_to_segments` is used.
+    One-shot form of `FreeEdge` (which see); with ``faces`` (the face each point lies on)
+    the fast per-face search is used, without them `distance_to_segments`.
 
     Parameters
     ----------
@@ -152,18 +148,96 @@ def edge_distance_euclidean(
     -------
     distance : (n,) float
       Distance to the nearest boundary segment, mm.
+
+    Raises
+    ------
+    ValueError
+      The target has no free edge.
     """
-    v = np.asanyarray(target.vertices, dtype=np.float64)
-    f = np.asanyarray(target.faces, dtype=np.int64)
-    p = np.asanyarray(points_on_target, dtype=np.float64)
-    edges = boundary_edges(f)
-    if len(edges) == 0:
-        raise ValueError("the target has no free edge (it is closed)")
-    a, b = v[edges[:, 0]], v[edges[:, 1]]
-    if faces is None:
-        return distance_to_segments(p, a, b)
-    face_of = np.asanyarray(faces, dtype=np.int64)
-    return _edge_distance_by_face(v, f, p, face_of, a, b)
+    return FreeEdge(target.vertices, target.faces).distance(points_on_target, faces)
+
+
+class FreeEdge:
+    """A target's free edge, prepared for exact straight-line distance queries.
+
+    For points on known faces the search is done per face: each face gets the short
+    list of boundary segments that can be nearest to some point of it
+    (`_face_candidates`: a distance band around the centroid, then a convexity test that
+    drops every segment provably farther than the centroid's nearest one over the whole
+    face), and each point is compared with its face's list only; the result is exact.
+    The lists depend on the target alone, so they can be built (`prepare`) before the
+    points are known, e.g. while the scan is registered.
+
+    Parameters
+    ----------
+    vertices : (v, 3) float
+      Target vertices (an open sheet), mm.
+    faces : (m, 3) int
+      Target triangles.
+
+    Raises
+    ------
+    ValueError
+      The target has no free edge (it is closed).
+    """
+
+    def __init__(self, vertices: ArrayLike, faces: ArrayLike) -> None:
+        # Plain arrays, not the trimesh object: the pipeline builds this on a worker
+        # thread, and trimesh's property cache is not thread-safe.
+        self._vertices = np.array(vertices, dtype=np.float64)
+        self._faces = np.array(faces, dtype=np.int64)
+        edges = boundary_edges(self._faces)
+        if len(edges) == 0:
+            raise ValueError("the target has no free edge (it is closed)")
+        #: (s, 3) start and end of each boundary segment, mm.
+        self.starts = self._vertices[edges[:, 0]]
+        self.ends = self._vertices[edges[:, 1]]
+        self._ab = self.ends - self.starts
+        length2 = np.einsum("ij,ij->i", self._ab, self._ab)
+        self._inv_l2 = np.divide(1.0, length2, out=np.zeros_like(length2), where=length2 > 0.0)
+        self._lists: tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]] | None = None
+
+    def prepare(self) -> FreeEdge:
+        """Build the per-face candidate lists now (else on the first per-face query)."""
+        if self._lists is None:
+            counts, flat = _face_candidates(
+                self._vertices[self._faces], self.starts, self._ab, self._inv_l2
+            )
+            start = np.concatenate([[0], np.cumsum(counts)[:-1]]).astype(np.int64)
+            self._lists = counts, start, flat
+            logger.debug(
+                "free edge: %d segments, %.1f candidates per face",
+                len(self.starts),
+                float(counts.mean()),
+            )
+        return self
+
+    def distance(
+        self, points_on_target: ArrayLike, faces: ArrayLike | None = None
+    ) -> NDArray[np.float64]:
+        """Distance from each point to the nearest boundary segment, mm (exact).
+
+        Parameters
+        ----------
+        points_on_target : (n, 3) float
+          Points on the target surface, mm.
+        faces : (n,) int, optional
+          The target face each point lies on (the fast path); without them every point
+          is searched over the whole edge (`distance_to_segments`).
+
+        Returns
+        -------
+        distance : (n,) float
+          Distance to the nearest boundary segment, mm.
+        """
+        p = np.asanyarray(points_on_target, dtype=np.float64)
+        if faces is None:
+            return distance_to_segments(p, self.starts, self.ends)
+        face_of = np.asanyarray(faces, dtype=np.int64)
+        counts, start, flat = self.prepare()._lists  # type: ignore[misc]
+        return _distance_by_face(
+            p, face_of, counts, start, self.starts[flat], self._ab[flat], self._inv_l2[flat]
+        )
 
 
 def _segment_offset(
@@ -286,50 +360,41 @@ def _chunks(width_sorted: NDArray[np.int64], budget: int = 262_144) -> list[tupl
     return runs
 
 
-def _edge_distance_by_face(
-    v: NDArray[np.float64],
-    f: NDArray[np.int64],
+def _distance_by_face(
     p: NDArray[np.float64],
     face_of: NDArray[np.int64],
-    a: NDArray[np.float64],
-    b: NDArray[np.float64],
+    counts: NDArray[np.int64],
+    start: NDArray[np.int64],
+    cand_a: NDArray[np.float64],
+    cand_ab: NDArray[np.float64],
+    cand_inv_l2: NDArray[np.float64],
 ) -> NDArray[np.float64]:
     """Exact edge distance of points on known faces, by per-face candidate lists.
 
-    The lists come from `_face_candidates`; each point is then compared with its
-    face's list only, with the same arithmetic as `distance_to_segments`. The kernel
-    works on one coordinate plane at a time (contiguous (points, candidates) arrays, no
-    (…, 3) temporaries), in chunks of similar width split over two threads.
+    Face ``j``'s candidates are slots ``start[j] : start[j] + counts[j]`` of ``cand_*``
+    (segment start, direction, ``1 / |ab|²``). Each point is compared with its face's
+    list only, with the same arithmetic as `distance_to_segments`. The kernel works on
+    one coordinate plane at a time (contiguous (points, candidates) arrays, no (…, 3)
+    temporaries), in chunks of similar width split over two threads.
     """
-    present = np.zeros(len(f), dtype=bool)
-    present[face_of] = True
-    used = np.flatnonzero(present)
-    remap = np.zeros(len(f), dtype=np.int64)
-    remap[used] = np.arange(len(used))
-    inverse = remap[face_of]  # index into `used` of each point's face
-    seg_ab = b - a
-    seg_l2 = np.einsum("ij,ij->i", seg_ab, seg_ab)
-    inv_l2 = np.divide(1.0, seg_l2, out=np.zeros_like(seg_l2), where=seg_l2 > 0.0)
-    counts, flat = _face_candidates(v[f[used]], a, seg_ab, inv_l2)
-    start = np.concatenate([[0], np.cumsum(counts)[:-1]])
     # Candidate data laid out slot by slot (one gather per point and plane), plus one
     # padding slot: a zero-length segment far away (finite, so no inf - inf).
     far = 1e30
-    slot_a = [np.append(a[flat, i], far) for i in range(3)]
-    slot_ab = [np.append(seg_ab[flat, i], 0.0) for i in range(3)]
-    slot_inv = np.append(inv_l2[flat], 0.0)
-    pad = len(flat)
+    slot_a = [np.append(cand_a[:, i], far) for i in range(3)]
+    slot_ab = [np.append(cand_ab[:, i], 0.0) for i in range(3)]
+    slot_inv = np.append(cand_inv_l2, 0.0)
+    pad = len(cand_a)
 
     out = np.empty(len(p))
     # Points sorted by candidate count, so each chunk pads to nearly its own width.
-    width_of = counts[inverse]
+    width_of = counts[face_of]
     order = np.argsort(width_of, kind="stable")
     width_sorted = width_of[order]
 
     def run(run_: tuple[int, int]) -> None:
         lo, hi = run_
         chunk = order[lo:hi]
-        face = inverse[chunk]
+        face = face_of[chunk]
         cols = np.arange(int(width_sorted[hi - 1]))
         pos = np.where(cols < counts[face][:, None], start[face][:, None] + cols, pad)
         rel = [p[chunk, i][:, None] - slot_a[i][pos] for i in range(3)]

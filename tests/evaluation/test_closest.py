@@ -12,7 +12,11 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from pmt_lab.evaluation import synthetic
-from pmt_lab.evaluation.closest import TriangleIndex, closest_point_on_triangles
+from pmt_lab.evaluation.closest import (
+    TriangleIndex,
+    closest_point_on_triangles,
+    spatial_order,
+)
 
 coords = st.floats(-50.0, 50.0, allow_nan=False, allow_infinity=False)
 
@@ -119,6 +123,33 @@ def test_igl_backend_matches_numpy_backend() -> None:
     b = TriangleIndex(mesh.vertices, mesh.faces, backend="igl").query(pts)
     np.testing.assert_allclose(a.distance, b.distance, atol=1e-9)
     np.testing.assert_allclose(a.points, b.points, atol=1e-7)
+
+
+@pytest.mark.parametrize("backend", ["numpy", "igl"])
+def test_large_queries_in_z_order_give_the_same_answers(backend: str) -> None:
+    """A query large enough to be answered in Z-order returns, point by point, exactly
+    what the same points give in their own order."""
+    if backend == "igl":
+        pytest.importorskip("igl")
+    mesh = synthetic.spherical_cap(spacing=1.0)
+    pts = _noisy_queries(mesh, 70_000, 0.5, seed=8)
+    pts = pts[np.random.default_rng(9).permutation(len(pts))]
+    index = TriangleIndex(mesh.vertices, mesh.faces, backend=backend)  # type: ignore[arg-type]
+    whole = index.query(pts)
+    parts = [index.query(pts[i : i + 10_000]) for i in range(0, len(pts), 10_000)]
+    np.testing.assert_array_equal(whole.distance, np.concatenate([q.distance for q in parts]))
+    np.testing.assert_array_equal(whole.points, np.concatenate([q.points for q in parts]))
+    np.testing.assert_array_equal(whole.face, np.concatenate([q.face for q in parts]))
+    assert whole.exact.all()
+
+
+def test_spatial_order_is_a_permutation_that_keeps_neighbours_close() -> None:
+    pts = np.random.default_rng(10).random((50_000, 3)) * [60.0, 40.0, 10.0]
+    order = spatial_order(pts)
+    np.testing.assert_array_equal(np.sort(order), np.arange(len(pts)))
+    step = np.linalg.norm(np.diff(pts[order], axis=0), axis=1).mean()
+    assert step < 0.1 * np.linalg.norm(np.diff(pts, axis=0), axis=1).mean()
+    assert len(spatial_order(np.ones((5, 3)))) == 5
 
 
 def test_offset_surface_has_the_offset_as_distance() -> None:
