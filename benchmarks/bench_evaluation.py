@@ -1,9 +1,12 @@
 """Shape evaluation: a 1 M-vertex scan against a 50 k-face target, end to end.
 
 Prints the wall and CPU time of each stage and of the whole evaluation with the compiled
-closest-point backend (libigl's AABB tree) when it is installed, and, side by side in the
-same run, both backends' exact closest-point time alone; the pure numpy/scipy backend's
-end-to-end run only with ``PMT_BENCH_NUMPY=1`` (it takes minutes). Then the hypothesis
+closest-point backend (libigl's AABB tree) when it is installed, twice from the binary
+PLY and once from the same scan as a binary STL (the scanner's format, every corner
+stored per face), and, side by side in the same run, both backends' exact closest-point
+time alone; the pure numpy/scipy backend's end-to-end run only with ``PMT_BENCH_NUMPY=1``
+(it takes minutes). The 1-minute load average before and after says how busy the shared
+machine was (2 cores: a load above 2 means the benchmark waited for a core). Then the hypothesis
 ranking before/after: every hypothesis scored on all vertices (``score_points`` = all,
 the old rule) against the 40 k scoring subsample, alternating, with the mean each gives;
 and the simulated scanner's default-resolution scan of the same dome (about 270 k
@@ -70,6 +73,7 @@ def _timed_evaluate(
 def main() -> list[tuple[str, float, str]]:
     """Run the benchmark; rows of (what, value, unit)."""
     rows: list[tuple[str, float, str]] = []
+    rows.append(("load average (1 min) at start, 2 cores", os.getloadavg()[0], ""))
     target = _target()
     scan = _scan(target)
     rows.append(("target faces", float(len(target.faces)), ""))
@@ -97,6 +101,11 @@ def main() -> list[tuple[str, float, str]]:
                 (f"[{backend}] write PLY + PNG maps + plots", time.perf_counter() - t2, "s")
             )
         assert result is not None
+        if igl_available():
+            _timed_evaluate(rows, "igl, run 2", scan_path, target_path, "igl")
+            stl_path = Path(tmp) / "scan.stl"
+            write_stl(scan, stl_path)
+            _timed_evaluate(rows, "igl, 1 M binary STL", stl_path, target_path, "igl")
         moved = result.registration.pose.apply(points)  # type: ignore[attr-defined]
         for backend in ["igl"] if igl_available() else []:
             index = TriangleIndex(target.vertices, target.faces, backend=backend)  # type: ignore[arg-type]
@@ -139,6 +148,7 @@ def main() -> list[tuple[str, float, str]]:
         write_stl(scanned, stl)
         rows.append(("[scanner STL] scan vertices", float(len(scanned.vertices)), ""))
         _timed_evaluate(rows, "scanner STL", stl, target_path, "auto")
+    rows.append(("load average (1 min) at end, 2 cores", os.getloadavg()[0], ""))
     return rows
 
 
