@@ -173,6 +173,7 @@ def _row_keys(rows: NDArray[np.int64]) -> NDArray[np.int64]:
 
 
 def _referenced(faces: NDArray[np.int64], n: int) -> NDArray[np.bool_]:
+    """(n,) bool: which of ``n`` vertices some face uses."""
     referenced = np.zeros(n, dtype=bool)
     referenced[faces] = True
     return referenced

@@ -199,6 +199,13 @@ class FreeEdge:
 
     def prepare(self) -> FreeEdge:
         """Build the per-face candidate lists now (else on the first per-face query)."""
+        self._candidate_lists()
+        return self
+
+    def _candidate_lists(
+        self,
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]:
+        """Per face: candidate count, first slot; and the segment of every slot."""
         if self._lists is None:
             counts, flat = _face_candidates(
                 self._vertices[self._faces], self.starts, self._ab, self._inv_l2
@@ -210,7 +217,7 @@ class FreeEdge:
                 len(self.starts),
                 float(counts.mean()),
             )
-        return self
+        return self._lists
 
     def distance(
         self, points_on_target: ArrayLike, faces: ArrayLike | None = None
@@ -222,8 +229,9 @@ class FreeEdge:
         points_on_target : (n, 3) float
           Points on the target surface, mm.
         faces : (n,) int, optional
-          The target face each point lies on (the fast path); without them every point
-          is searched over the whole edge (`distance_to_segments`).
+          The target face each point lies on (the fast path, exact for points on their
+          faces, as closest points are); without them every point is searched over the
+          whole edge (`distance_to_segments`).
 
         Returns
         -------
@@ -234,7 +242,7 @@ class FreeEdge:
         if faces is None:
             return distance_to_segments(p, self.starts, self.ends)
         face_of = np.asanyarray(faces, dtype=np.int64)
-        counts, start, flat = self.prepare()._lists  # type: ignore[misc]
+        counts, start, flat = self._candidate_lists()
         return _distance_by_face(
             p, face_of, counts, start, self.starts[flat], self._ab[flat], self._inv_l2[flat]
         )
