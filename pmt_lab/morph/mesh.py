@@ -45,6 +45,10 @@ MAX_SPLIT_ROUNDS = 12
 MIN_VERTEX_SPACING = 0.12
 #: Lattice points closer than this fraction of the edge length to a boundary are dropped.
 BOUNDARY_CLEARANCE = 0.55
+#: Triangles on the film's edge flatter than this (smallest altitude over longest edge)
+#: are dropped: Delaunay closes nearly collinear outline samples with hull slivers whose
+#: hinges are ~10¹⁰ N/mm stiff and ruin the conditioning of the solver's Hessian.
+MIN_BOUNDARY_QUALITY = 1e-2
 
 
 @dataclass
@@ -262,9 +266,7 @@ def conforming_mesh(
     mesh = FilmMesh(
         np.asarray(points, np.float64), faces.astype(np.int64), np.asarray(rod), unrecovered
     )
-    area = mesh.areas
-    if np.any(area <= 1e-12 * edge_length**2):
-        mesh = _drop_degenerate(mesh)
+    mesh = _drop_boundary_slivers(mesh)
     logger.info(
         "film mesh: %d vertices, %d triangles (%d rod), mean edge %.3f mm",
         len(mesh.vertices),
@@ -275,10 +277,43 @@ def conforming_mesh(
     return mesh
 
 
-def _drop_degenerate(mesh: FilmMesh) -> FilmMesh:
-    good = mesh.areas > 1e-12 * mesh.edge_length**2
-    used, faces = np.unique(mesh.faces[good], return_inverse=True)
-    return FilmMesh(mesh.vertices[used], faces.reshape(-1, 3), mesh.rod[good], mesh.unrecovered)
+def face_quality(vertices: FloatArray, faces: IntArray) -> FloatArray:
+    """Smallest altitude over longest edge of each triangle (equilateral: 0.87), (m,)."""
+    p = vertices[faces]
+    longest = np.linalg.norm(p - np.roll(p, 1, axis=1), axis=2).max(axis=1)
+    d1, d2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    return np.asarray(2.0 * area / np.maximum(longest, 1e-300) ** 2)
+
+
+def _drop_boundary_slivers(mesh: FilmMesh) -> FilmMesh:
+    """Remove flat triangles on the film's edge (and degenerate ones anywhere).
+
+    A sliver whose long edge is on the boundary is dropped when its third vertex is not
+    yet on the boundary (so the mesh stays manifold); the outline moves by the sliver's
+    altitude, under 1 % of its edge. Repeated until none is left.
+    """
+    faces, rod = mesh.faces, mesh.rod
+    for _ in range(MAX_SPLIT_ROUNDS):
+        quality = face_quality(mesh.vertices, faces)
+        edges = np.sort(np.stack([faces, np.roll(faces, -1, axis=1)], axis=2), axis=2)
+        n = len(mesh.vertices)
+        key = edges[..., 0] * n + edges[..., 1]  # (m, 3): edge k runs from corner k
+        _, inverse, count = np.unique(key, return_inverse=True, return_counts=True)
+        on_edge = count[inverse.reshape(-1, 3)] == 1
+        boundary_vertex = np.zeros(n, dtype=bool)
+        boundary_vertex[edges[on_edge].reshape(-1)] = True
+        # the corner opposite edge k is corner k + 2
+        opposite = np.roll(faces, -2, axis=1)
+        free_apex = on_edge & ~boundary_vertex[opposite]
+        sliver = (quality < MIN_BOUNDARY_QUALITY) & free_apex.any(axis=1)
+        sliver |= quality <= 1e-12
+        if not sliver.any():
+            break
+        logger.debug("mesher: dropping %d boundary slivers", int(sliver.sum()))
+        faces, rod = faces[~sliver], rod[~sliver]
+    used, faces = np.unique(faces, return_inverse=True)
+    return FilmMesh(mesh.vertices[used], faces.reshape(-1, 3), rod, mesh.unrecovered)
 
 
 def _conform(points: FloatArray, segments: IntArray) -> tuple[IntArray, FloatArray, int]:

@@ -26,7 +26,7 @@ from scipy.sparse.linalg import SuperLU, splu
 
 from pmt_lab.errors import WorkFailedError
 from pmt_lab.morph import energy as en
-from pmt_lab.morph.mesh import FilmMesh, FloatArray, hinges
+from pmt_lab.morph.mesh import FilmMesh, FloatArray, IntArray, hinges
 
 logger = logging.getLogger(__name__)
 
@@ -86,9 +86,16 @@ class SolverOptions:
     Attributes
     ----------
     steps
-        Continuation increments from as-exposed to dried.
+        Continuation increments from as-exposed to dried at the start; an increment
+        solved in half of ``step_iterations`` grows the next by 1.5 (up to
+        ``max_increment``), one that did not converge halves it (down to
+        ``min_increment``).
     step_iterations
         Newton iterations per intermediate increment.
+    step_tolerance
+        Intermediate increments stop at this multiple of ``xtol`` and ``gtol``.
+    min_increment, max_increment
+        Bounds of the shrinkage increment (fraction of the whole shrinkage).
     max_iterations
         Newton iterations allowed in the last increment.
     xtol
@@ -96,11 +103,15 @@ class SolverOptions:
     gtol
         Gradient tolerance (largest force entry), N.
     max_move
-        Largest vertex move of one Newton step, in mean edge lengths (trust region).
+        Largest vertex move of one Newton step, in mean membrane edge lengths (a trust
+        region: a long step can fold soft membrane through itself).
     """
 
-    steps: int = 12
+    steps: int = 8
     step_iterations: int = 15
+    step_tolerance: float = 100.0
+    min_increment: float = 1.0 / 64.0
+    max_increment: float = 0.25
     max_iterations: int = 200
     xtol: float = 1e-5
     gtol: float = 1e-4
@@ -191,26 +202,144 @@ class FilmModel:
         e2, _, _ = en.bend_energy(x, self.hinge, self.stiffness, hessian=False, grad_needed=False)
         return e1 + e2
 
+    def element_derivatives(
+        self, x: FloatArray, hessian: bool = True
+    ) -> tuple[float, list[FloatArray], list[FloatArray]]:
+        """Energy and per-element gradient and Hessian blocks, one entry per element
+        list of :attr:`assembler` (faces (m, 9), hinges (e, 12); Hessians (·, k, k))."""
+        e1, g1, h1 = en.stretch_energy(x, self.mesh.faces, self.rest, hessian=hessian)
+        e2, g2, h2 = en.bend_energy(x, self.hinge, self.stiffness, hessian=hessian)
+        hess = [h for h in (h1, h2) if h is not None]
+        return e1 + e2, [g1, g2], hess
+
     def gradient(self, x: FloatArray) -> tuple[float, FloatArray]:
         """Energy and gradient (3n,)."""
-        e1, g1, _ = en.stretch_energy(x, self.mesh.faces, self.rest, hessian=False)
-        e2, g2, _ = en.bend_energy(x, self.hinge, self.stiffness, hessian=False)
-        return e1 + e2, self.assembler.gradient([g1, g2])
+        energy, grads, _ = self.element_derivatives(x, hessian=False)
+        return energy, self.assembler.gradient(grads)
 
     def derivatives(self, x: FloatArray) -> tuple[float, FloatArray, sp.csr_matrix]:
         """Energy, gradient (3n,) and exact sparse Hessian (3n, 3n)."""
-        e1, g1, h1 = en.stretch_energy(x, self.mesh.faces, self.rest)
-        e2, g2, h2 = en.bend_energy(x, self.hinge, self.stiffness)
-        assert h1 is not None and h2 is not None
-        return (
-            e1 + e2,
-            self.assembler.gradient([g1, g2]),
-            self.assembler.hessian([h1, h2]),
-        )
+        energy, grads, hess = self.element_derivatives(x)
+        return energy, self.assembler.gradient(grads), self.assembler.hessian(hess)
 
     def stretches(self, x: FloatArray) -> FloatArray:
         """Principal stretches per triangle relative to rest, (m, 2)."""
         return en.principal_stretches(x, self.mesh.faces, self.rest)
+
+
+#: Armijo sufficient-decrease constant of the line search.
+ARMIJO = 1e-4
+#: Backtracking halvings before a direction is given up.
+LINE_SEARCH_STEPS = 30
+#: Relative energy resolution: decreases below ``ENERGY_RESOLUTION * E`` are rounding
+#: noise (sums of ~10⁴ element energies, rods ~10 N·mm each near their rest shape), so
+#: there the line search asks for a smaller residual instead of a lower energy.
+ENERGY_RESOLUTION = 1e-11
+#: Smallest non-zero diagonal shift ``λ`` of ``H + λ diag|H|`` (below it: pure Newton,
+#: ``λ = 0``) and the most increases per step.
+MIN_SHIFT = 1e-10
+MAX_SHIFTS = 30
+
+
+class _Factor:
+    """Sparse symmetric factorisation with an inertia test.
+
+    SuperLU in symmetric mode with diagonal pivots is an LDLᵀ of the permuted matrix:
+    by Sylvester's law of inertia the matrix is positive definite exactly when every
+    pivot is positive (rows and columns permuted alike).
+    """
+
+    def __init__(self, matrix: sp.csr_matrix) -> None:
+        self.lu: SuperLU | None = None
+        try:
+            lu = splu(
+                matrix.tocsc(),
+                permc_spec="MMD_AT_PLUS_A",
+                diag_pivot_thresh=0.0,
+                options={"SymmetricMode": True},
+            )
+        except RuntimeError:  # exactly singular
+            return
+        if np.array_equal(lu.perm_r, lu.perm_c) and bool(np.all(lu.U.diagonal() > 0)):
+            self.lu = lu
+
+    @property
+    def positive_definite(self) -> bool:
+        """All pivots positive."""
+        return self.lu is not None
+
+    def solve(self, rhs: FloatArray) -> FloatArray:
+        """``A⁻¹ rhs``."""
+        assert self.lu is not None
+        return np.asarray(self.lu.solve(rhs))
+
+
+def gauge_dofs(x: FloatArray) -> IntArray:
+    """Six coordinates that fix the film's rigid motion, shape (6,).
+
+    The energy is invariant under rigid motions, so the Hessian is singular (and, away
+    from equilibrium, indefinite along rotations). Holding all of a central vertex
+    ``a``, the two coordinates of the farthest vertex ``b`` across the line ``ab``,
+    and the coordinate of a third vertex ``c`` along the normal of ``abc`` removes
+    exactly those six motions: every shape still has a rigidly moved copy that meets
+    the six values, and the gradient along the held coordinates vanishes with the rest
+    at equilibrium (forces and torques of an isolated body sum to zero).
+    """
+    p = np.asanyarray(x, dtype=np.float64)
+    a = int(np.argmin(np.linalg.norm(p - p.mean(axis=0), axis=1)))
+    b = int(np.argmax(np.linalg.norm(p - p[a], axis=1)))
+    u = p[b] - p[a]
+    c = int(np.argmax(np.linalg.norm(np.cross(u, p - p[a]), axis=1)))
+    normal = np.cross(u, p[c] - p[a])
+    axis_b = int(np.argmax(np.abs(u)))
+    held_b = [3 * b + k for k in range(3) if k != axis_b]
+    return np.array([3 * a, 3 * a + 1, 3 * a + 2, *held_b, 3 * c + int(np.argmax(np.abs(normal)))])
+
+
+class _Gauge:
+    """Hold six coordinates in the assembled system (rows and columns → identity)."""
+
+    def __init__(self, assembler: en.Assembler, dofs: IntArray) -> None:
+        self.dofs = dofs
+        held = np.zeros(assembler.n, dtype=bool)
+        held[dofs] = True
+        self.off = held[assembler.rows] | held[assembler.cols]
+        self.diag = self.off & (assembler.rows == assembler.cols)
+
+    def system(self, matrix: sp.csr_matrix) -> sp.csr_matrix:
+        """The matrix with the held rows and columns replaced by the unit matrix's
+        (scaled to the mean diagonal, so pivots stay in range)."""
+        data = matrix.data.copy()
+        scale = float(np.mean(np.abs(matrix.diagonal()))) or 1.0
+        data[self.off] = 0.0
+        data[self.diag] = scale
+        return sp.csr_matrix((data, matrix.indices, matrix.indptr), shape=matrix.shape)
+
+    def free(self, grad: FloatArray) -> FloatArray:
+        """The gradient with the held entries zeroed."""
+        out = grad.copy()
+        out[self.dofs] = 0.0
+        return out
+
+
+@dataclass
+class NewtonStats:
+    """Counters of one :func:`newton` run.
+
+    Attributes
+    ----------
+    exact, shifted
+        Steps with the exact Hessian and with a diagonally shifted one.
+    factorisations
+        Sparse factorisations.
+    backtracks
+        Line-search halvings.
+    """
+
+    exact: int = 0
+    shifted: int = 0
+    factorisations: int = 0
+    backtracks: int = 0
 
 
 def newton(
@@ -222,67 +351,143 @@ def newton(
     history: list[tuple[int, int, float, float]] | None = None,
     increment: int = 0,
     max_move: float = np.inf,
+    stats: NewtonStats | None = None,
 ) -> tuple[FloatArray, int, float, float, bool]:
-    """Damped Newton on the exact Hessian from ``x``.
+    """Newton's method with a line search from ``x``.
+
+    The film's rigid motion is held by six coordinates (:func:`gauge_dofs`), so the
+    Hessian of a stable equilibrium is positive definite. Each iteration solves
+    ``(H + λ diag|H|) d = −g`` with the exact sparse Hessian ``H``: ``λ = 0`` (pure
+    Newton, quadratic convergence) whenever ``H`` is positive definite — tested by the
+    pivot signs of its symmetric factorisation — and otherwise the smallest ``λ`` of a
+    ×10 ladder that makes it so (an indefinite model steps toward saddles such as the
+    flat state). ``λ`` is relaxed ×100 after an easy step, ×10 after a hard one. The
+    step is scaled so that no vertex moves more than ``max_move``, then backtracked by
+    halves until the energy falls by the Armijo fraction of the predicted decrease;
+    where that decrease is below the energy's rounding resolution the step must lower
+    the residual instead. A shifted full step that the energy would take further
+    (negative curvature nearby) is doubled while the energy keeps falling, within
+    ``max_move``.
+
+    Parameters
+    ----------
+    model
+        The film at its current shrinkage.
+    x : (n, 3) float
+        Start, mm.
+    max_iterations
+        Newton steps allowed.
+    xtol
+        Displacement tolerance: the largest vertex move of the last Newton correction
+        (the full step ``d``, an estimate of the distance to the equilibrium), mm.
+    gtol
+        Gradient tolerance: the largest force entry, N.
+    history
+        Appended with (increment, iteration, energy, residual) per accepted step.
+    increment
+        Continuation increment, for ``history``.
+    max_move
+        Largest vertex move of one step, mm.
+    stats
+        Incremented with step and factorisation counts.
 
     Returns
     -------
     x, iterations, residual, last_step, converged
         Positions (n, 3), accepted steps, largest gradient entry (N), largest vertex
-        move of the last step (mm), whether both tolerances were met.
+        move of the last Newton correction (mm), whether both tolerances were met.
     """
     n = len(x)
-    lam = 1e-4
-    energy, grad, hess = model.derivatives(x)
+    count = stats if stats is not None else NewtonStats()
+    gauge = _Gauge(model.assembler, gauge_dofs(x))
+    energy, grads, blocks = model.element_derivatives(x)
+    grad = model.assembler.gradient(grads)
     residual = float(np.abs(grad).max())
     last = np.inf
     its = 0
-    eye = sp.identity(3 * n, format="csr")
+    shift = 0.0
+    relax = 100.0
     for _ in range(max_iterations):
         if residual < gtol and last < xtol:
             return x, its, residual, last, True
-        diag = np.abs(hess.diagonal())
-        floor = 1e-9 * float(diag.mean()) + 1e-300
-        scale = sp.diags(np.maximum(diag, floor))
+        rhs = -gauge.free(grad)
+        hess = gauge.system(model.assembler.hessian(blocks))
+        scale = sp.diags(np.abs(hess.diagonal()))
+        # try a smaller shift than last time (pure Newton once it is tiny)
+        shift = shift / relax if shift > relax * MIN_SHIFT else 0.0
+        factor = _Factor(hess if shift == 0.0 else hess + shift * scale)
+        count.factorisations += 1
+        relax = 100.0
+        for _attempt in range(MAX_SHIFTS):
+            if factor.positive_definite:
+                break
+            # indefinite: the Newton model has no minimum (it would step to a saddle)
+            shift = max(10.0 * shift, MIN_SHIFT)
+            factor = _Factor(hess + shift * scale)
+            count.factorisations += 1
+            relax = 10.0
+        if not factor.positive_definite:
+            break
+        d = factor.solve(rhs).reshape(n, 3)
+        slope = float(-rhs @ d.reshape(-1))
+        move = float(np.linalg.norm(d, axis=1).max())
+        if not np.isfinite(move) or slope >= 0.0:
+            break
+        alpha = min(1.0, max_move / move) if move > 0 else 1.0
+        noise = ENERGY_RESOLUTION * max(abs(energy), 1e-300)
         accepted = False
-        for _attempt in range(30):
-            a = (hess + lam * scale + floor * 1e-3 * eye).tocsc()
-            try:
-                lu = splu(
-                    a,
-                    permc_spec="MMD_AT_PLUS_A",
-                    diag_pivot_thresh=0.0,
-                    options={"SymmetricMode": True},
-                )
-                d = -lu.solve(grad)
-            except RuntimeError:
-                lam *= 8.0
-                continue
-            if not _positive_definite(lu) or not np.all(np.isfinite(d)) or float(grad @ d) >= 0:
-                # an indefinite model would step toward a saddle (e.g. the flat state)
-                lam *= 8.0
-                continue
-            move = np.linalg.norm(d.reshape(n, 3), axis=1).max()
-            if move > max_move:
-                # trust region: a long step folds soft membrane through itself
-                d *= max_move / move
-            trial = x + d.reshape(n, 3)
+        for _ls in range(LINE_SEARCH_STEPS):
+            trial = x + alpha * d
             # a trial step may collapse a triangle: its energy is inf and it is rejected
             with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
                 e_new = model.energy(trial)
-            if np.isfinite(e_new) and e_new <= energy:
-                accepted = True
+            if np.isfinite(e_new):
+                if e_new <= energy + ARMIJO * alpha * slope:
+                    accepted = True
+                elif -alpha * slope < noise and e_new <= energy + noise:
+                    # below the energy's resolution: a smaller residual decides
+                    _, g_new = model.gradient(trial)
+                    accepted = float(np.abs(g_new).max()) < residual
+            if accepted:
                 break
-            lam *= 8.0
+            alpha *= 0.5
+            count.backtracks += 1
         if not accepted:
-            # nothing lowers the energy: numerically at a minimum
-            last = 0.0
+            # nothing lowers the energy along a descent direction: a numerical floor
             break
-        last = float(np.linalg.norm(d.reshape(n, 3), axis=1).max())
+        if shift > 0.0 and alpha == 1.0:
+            # a shifted model (negative curvature nearby) under-predicts how far the
+            # energy keeps falling: extend the step while it does, within the trust region
+            while 2.0 * alpha * move <= max_move:
+                longer = x + 2.0 * alpha * d
+                with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                    e_longer = model.energy(longer)
+                if not (np.isfinite(e_longer) and e_longer < e_new):
+                    break
+                trial, e_new, alpha = longer, e_longer, 2.0 * alpha
+        logger.debug(
+            "newton %d.%d: E %.9g, residual %.2e N, move %.2e mm, step %.3g, shift %.1e",
+            increment,
+            its,
+            energy,
+            residual,
+            move,
+            alpha,
+            shift,
+        )
         x = trial
         its += 1
-        lam = max(lam / 4.0, 1e-12)
-        energy, grad, hess = model.derivatives(x)
+        if shift == 0.0:
+            count.exact += 1
+        else:
+            count.shifted += 1
+        if alpha < 1.0:
+            # the quadratic model was not trusted: keep more shift for the next step
+            shift = max(4.0 * shift, MIN_SHIFT)
+            relax = 10.0
+        last = move if alpha == 1.0 else (alpha * move if alpha > 1.0 else np.inf)
+        energy, grads, blocks = model.element_derivatives(x)
+        grad = model.assembler.gradient(grads)
         residual = float(np.abs(grad).max())
         if history is not None:
             history.append((increment, its, energy, residual))
@@ -290,13 +495,32 @@ def newton(
     return x, its, residual, last, converged
 
 
-def _positive_definite(lu: SuperLU) -> bool:
-    """All pivots of a symmetric-mode LU are positive (Sylvester's law of inertia)."""
-    perm_r = lu.perm_r
-    perm_c = lu.perm_c
-    if not np.array_equal(perm_r, perm_c):
-        return True  # off-diagonal pivoting: inertia unknown, rely on the energy test
-    return bool(np.all(lu.U.diagonal() > 0))
+def membrane_edge(mesh: FilmMesh) -> float:
+    """Mean edge length of the membrane triangles (all triangles if none), mm: the
+    trust-region unit (rod strips are a fraction of a millimetre across, so the mean
+    over all edges would tie the step to the rod width)."""
+    faces = mesh.faces[~mesh.rod] if (~mesh.rod).any() else mesh.faces
+    p = mesh.vertices[faces]
+    return float(np.mean(np.linalg.norm(p - np.roll(p, 1, axis=1), axis=2)))
+
+
+def _predict(
+    model: FilmModel,
+    x: FloatArray,
+    level: float,
+    target: float,
+    previous: tuple[float, FloatArray] | None,
+) -> FloatArray:
+    """Start of the next increment: the secant through the last two equilibria,
+    extrapolated to ``target`` when that lowers the energy (else the last shape)."""
+    if previous is None or level <= previous[0]:
+        return x
+    guess = x + (target - level) / (level - previous[0]) * (x - previous[1])
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+        e_guess = model.energy(guess)
+    e_last = model.energy(x)
+    logger.debug("predictor: E %.6g from the secant, %.6g from the last shape", e_guess, e_last)
+    return guess if np.isfinite(e_guess) and e_guess < e_last else x
 
 
 def solve(
@@ -331,25 +555,45 @@ def solve(
     flat = model.mesh.vertices
     n = len(flat)
     x = np.column_stack([flat, np.zeros(n) if seed_z is None else np.asarray(seed_z)])
-    edge = model.mesh.edge_length
+    edge = membrane_edge(model.mesh)
     history: list[tuple[int, int, float, float]] = []
+    stats = NewtonStats()
     total = 0
     residual = last = np.inf
     converged = False
-    for k in range(1, opts.steps + 1):
-        model.set_shrinkage(k / opts.steps)
-        final = k == opts.steps
+    level, dt = 0.0, 1.0 / opts.steps
+    previous: tuple[float, FloatArray] | None = None  # (level, shape) one increment back
+    k = 0
+    while level < 1.0:
+        k += 1
+        target = min(1.0, level + dt)
+        if target > 1.0 - 0.25 * dt:  # no sliver of an increment at the end
+            target = 1.0
+        final = target == 1.0
+        model.set_shrinkage(target)
+        start_x = _predict(model, x, level, target, previous)
         its_max = opts.max_iterations if final else opts.step_iterations
-        gtol = opts.gtol if final else 100 * opts.gtol
-        xtol = opts.xtol if final else 100 * opts.xtol
-        x, its, residual, last, converged = newton(
-            model, x, its_max, xtol, gtol, history, k, opts.max_move * edge
+        gtol = opts.gtol if final else opts.step_tolerance * opts.gtol
+        xtol = opts.xtol if final else opts.step_tolerance * opts.xtol
+        x_new, its, residual, last, converged = newton(
+            model, start_x, its_max, xtol, gtol, history, k, opts.max_move * edge, stats
         )
         total += its
+        previous = (level, x)
+        x, level = x_new, target
         if progress:
-            progress(f"shrinkage {k}/{opts.steps}: {its} Newton steps, residual {residual:.2e} N")
+            progress(
+                f"shrinkage {level:.0%} (increment {k}): {its} Newton steps, "
+                f"residual {residual:.2e} N"
+            )
+        # adapt the increment to how hard this one was
+        if converged and its <= opts.step_iterations // 2:
+            dt = min(opts.max_increment, 1.5 * dt)
+        elif not converged:
+            dt = max(opts.min_increment, 0.5 * dt)
     if not np.all(np.isfinite(x)):
         raise WorkFailedError("morph solver diverged (non-finite positions)")
+    logger.debug("morph solver: %s", stats)
     energy = model.energy(x)
     lam = model.stretches(x)
     rod = model.mesh.rod

@@ -258,3 +258,57 @@ def test_reembed_holds_rods_and_moves_membrane() -> None:
     np.testing.assert_allclose(got[rod], length[rod], rtol=1e-3)
     # the membrane could not all shrink by 10 % with the rods held, but it moved that way
     assert np.all(got[~rod] < length[~rod])
+
+
+def test_boundary_slivers_are_dropped() -> None:
+    from pmt_lab.morph.mesh import _drop_boundary_slivers, face_quality
+
+    # a square fanned around a vertex 1e-7 mm inside its bottom edge: the bottom
+    # triangle is a hull sliver; dropping it leaves a manifold mesh of three triangles
+    v = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [1.0, 1e-7]])
+    f = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])
+    mesh = _drop_boundary_slivers(FilmMesh(v, f, np.zeros(4, dtype=bool)))
+    assert len(mesh.faces) == 3
+    assert face_quality(mesh.vertices, mesh.faces).min() > 0.1
+    # a sliver whose apex is already on the boundary stays (dropping it would pinch)
+    v2 = np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 1e-7], [1.0, 2.0]])
+    f2 = np.array([[0, 1, 2], [0, 2, 3]])
+    kept = _drop_boundary_slivers(FilmMesh(v2, f2, np.zeros(2, dtype=bool)))
+    assert len(kept.faces) == 2
+
+
+def test_disk_mesh_has_no_boundary_slivers() -> None:
+    from pmt_lab.morph.mesh import MIN_BOUNDARY_QUALITY, boundary_edges, face_quality
+
+    # a disk outline (many nearly collinear samples) with crossing rods
+    rods = box(-9, -0.13, 9, 0.13).union(box(-0.13, -9, 0.13, 9))
+    mesh = conforming_mesh(Point(0, 0).buffer(8.0, quad_segs=64), rods, 1.6, 1.0)
+    quality = face_quality(mesh.vertices, mesh.faces)
+    # triangles with two corners on the film's edge
+    edge_faces = np.isin(mesh.faces, boundary_edges(mesh.faces)).sum(axis=1) >= 2
+    assert quality[edge_faces].min() >= MIN_BOUNDARY_QUALITY
+
+
+def test_gauge_holds_exactly_the_rigid_motions() -> None:
+    from pmt_lab.morph.solver import gauge_dofs
+
+    rng = np.random.default_rng(7)
+    x = rng.standard_normal((30, 3)) * np.array([10.0, 8.0, 1.0])
+    held = gauge_dofs(x)
+    assert len(set(held.tolist())) == 6
+    # translations and infinitesimal rotations, restricted to the held coordinates
+    motions = [np.tile(np.eye(3)[k], (len(x), 1)) for k in range(3)]
+    motions += [np.cross(np.eye(3)[k], x) for k in range(3)]
+    restricted = np.array([m.reshape(-1)[held] for m in motions])
+    assert np.linalg.matrix_rank(restricted, tol=1e-8) == 6
+
+
+def test_newton_converges_quadratically_at_the_end() -> None:
+    w, length = 8.0, 16.0
+    mesh = conforming_mesh(box(0, 0, length, w), box(0, w / 2 - 0.2, length, w / 2 + 0.2), 1.5)
+    rng = np.random.default_rng(2)
+    x, rep = solve(FilmModel(mesh), seed_z=0.05 * rng.standard_normal(len(mesh.vertices)))
+    assert rep.converged and rep.residual < 1e-4 and rep.last_step < 1e-5
+    final = [r for (k, _, _, r) in rep.history if k == rep.history[-1][0]]
+    # pure Newton at the end: the residual falls by orders of magnitude per step
+    assert len(final) >= 3 and final[-1] < 1e-3 * final[-3]
