@@ -3,13 +3,18 @@
 For dome, saddle and gyroid × perimeter none / partial / full: design the target, morph
 its exposure bitmap, and print the predicted mean and max deviation (% of the target's
 bounding-box diagonal, the evaluation module's metric), star flips, Newton iterations,
-convergence and time. Then a mesh convergence study on the first cell: the same design
-at decreasing edge lengths.
+convergence (both tolerances met), the final residual, and wall and CPU time. Then a
+mesh convergence study on the first cell: the same design at decreasing edge lengths
+(rod edge 0.7 × membrane edge), and the rod edge alone refined at a fixed membrane edge.
+The load average is printed first: the machine is shared, so wall times are noisy and
+CPU times are the better figure.
 
-Environment: ``PMT_BENCH_MORPH_RINGS`` (target cell rings, default 2 — the paper-size
-default of 4 takes ~6 min per cell here), ``PMT_BENCH_MORPH_RESOLUTION`` (default
-``coarse``), ``PMT_BENCH_MORPH_TARGETS`` / ``..._PERIMETERS`` (comma lists),
-``PMT_BENCH_MORPH_EDGES`` (convergence edge lengths, mm, default ``2.2,1.6,1.2``).
+Environment: ``PMT_BENCH_MORPH_RINGS`` (target cell rings, default 2; the paper-size
+default is 4), ``PMT_BENCH_MORPH_RESOLUTION`` (default ``coarse``),
+``PMT_BENCH_MORPH_TARGETS`` / ``..._PERIMETERS`` (comma lists),
+``PMT_BENCH_MORPH_EDGES`` (convergence membrane edges, mm, default ``2.2,1.6,1.2,1.0``;
+empty: no study), ``PMT_BENCH_MORPH_ROD_EDGES`` (rod edges at the membrane edge
+``PMT_BENCH_MORPH_ROD_STUDY_EDGE``, default ``1.12,0.7,0.5`` at 1.6 mm; empty: none).
 """
 
 from __future__ import annotations
@@ -26,7 +31,9 @@ from pmt_lab.design.materials import Perimeter
 from pmt_lab.design.pipeline import DesignParameters, design
 from pmt_lab.design.targets import builtin_target
 from pmt_lab.errors import PmtLabError
-from pmt_lab.morph import Resolution, morph_design
+from pmt_lab.morph import MorphReport, Resolution, morph_design
+
+Row = tuple[str, float, str]
 
 
 def _resolution(text: str) -> Resolution:
@@ -34,6 +41,11 @@ def _resolution(text: str) -> Resolution:
         return float(text)
     except ValueError:
         return cast(Resolution, text)
+
+
+def _floats(name: str, default: str) -> list[float]:
+    text = os.environ.get(name, default).strip()
+    return [float(v) for v in text.split(",")] if text else []
 
 
 def _design_dir(root: Path, name: str, perimeter: str, rings: int) -> Path:
@@ -44,15 +56,53 @@ def _design_dir(root: Path, name: str, perimeter: str, rings: int) -> Path:
     return out
 
 
-def main() -> list[tuple[str, float, str]]:
+def _morph(folder: Path, resolution: Resolution) -> tuple[MorphReport, float, float]:
+    """Report, wall seconds, CPU seconds (this process, all threads)."""
+    wall, cpu = time.perf_counter(), time.process_time()
+    report = morph_design(folder, resolution=resolution).report
+    return report, time.perf_counter() - wall, time.process_time() - cpu
+
+
+def _study(first: Path, tag: str, resolutions: list[tuple[float, float]]) -> list[Row]:
+    rows: list[Row] = []
+    previous = None
+    for edge, rod_edge in resolutions:
+        rep, wall, cpu = _morph(first, (edge, rod_edge))
+        mean = rep.mean_deviation_pct or 0.0
+        label = f"{tag} {first.name} edge {edge:g}/{rod_edge:g} mm"
+        rows += [
+            (f"{label} triangles", rep.faces, ""),
+            (f"{label} mean deviation", mean, "%"),
+            (f"{label} max deviation", rep.max_deviation_pct or 0.0, "%"),
+            (f"{label} energy", rep.energy, "N·mm"),
+            (f"{label} converged", float(rep.converged), ""),
+            (f"{label} time", wall, "s"),
+            (f"{label} CPU time", cpu, "s"),
+        ]
+        if previous is not None:
+            rows.append((f"{label} change from previous", mean - previous, "%"))
+        previous = mean
+        print(
+            f"{label}: {rep.faces} triangles, mean {mean:.3f} %, E {rep.energy:.5g} N·mm, "
+            f"{'converged' if rep.converged else 'NOT converged'}, {wall:.0f} s "
+            f"({cpu:.0f} s CPU)",
+            file=sys.stderr,
+        )
+    return rows
+
+
+def main() -> list[Row]:
     """Accuracy table rows, then mesh-convergence rows."""
     rings = int(os.environ.get("PMT_BENCH_MORPH_RINGS", "2"))
     resolution = _resolution(os.environ.get("PMT_BENCH_MORPH_RESOLUTION", "coarse"))
     targets = os.environ.get("PMT_BENCH_MORPH_TARGETS", "dome,saddle,gyroid").split(",")
     perimeters = os.environ.get("PMT_BENCH_MORPH_PERIMETERS", "none,partial,full").split(",")
-    edges = [float(e) for e in os.environ.get("PMT_BENCH_MORPH_EDGES", "2.2,1.6,1.2").split(",")]
-    rows: list[tuple[str, float, str]] = []
-    table = []
+    edges = _floats("PMT_BENCH_MORPH_EDGES", "2.2,1.6,1.2,1.0")
+    rod_edges = _floats("PMT_BENCH_MORPH_ROD_EDGES", "1.12,0.7,0.5")
+    rod_study_edge = float(os.environ.get("PMT_BENCH_MORPH_ROD_STUDY_EDGE", "1.6"))
+    load = os.getloadavg()
+    rows: list[Row] = [("load average (1 min) at start", load[0], "")]
+    print(f"load average {load[0]:.1f} on {os.cpu_count()} cores", file=sys.stderr)
     with tempfile.TemporaryDirectory() as tmp:
         root = Path(tmp)
         first: Path | None = None
@@ -65,10 +115,7 @@ def main() -> list[tuple[str, float, str]]:
                     print(f"{tag}: design failed: {exc}", file=sys.stderr)
                     continue
                 first = first or folder
-                start = time.perf_counter()
-                result = morph_design(folder, resolution=resolution)
-                seconds = time.perf_counter() - start
-                rep = result.report
+                rep, wall, cpu = _morph(folder, resolution)
                 mean = rep.mean_deviation_pct if rep.mean_deviation_pct is not None else -1.0
                 mx = rep.max_deviation_pct if rep.max_deviation_pct is not None else -1.0
                 rows += [
@@ -77,33 +124,20 @@ def main() -> list[tuple[str, float, str]]:
                     (f"{tag} star flips (of {rep.stars})", rep.star_flips, ""),
                     (f"{tag} Newton iterations", rep.iterations, ""),
                     (f"{tag} converged", float(rep.converged), ""),
+                    (f"{tag} residual", rep.residual, "N"),
                     (f"{tag} triangles", rep.faces, ""),
-                    (f"{tag} time", seconds, "s"),
+                    (f"{tag} time", wall, "s"),
+                    (f"{tag} CPU time", cpu, "s"),
                 ]
-                table.append((tag, mean, mx, rep.star_flips, rep.stars, rep.iterations, seconds))
                 print(
                     f"{tag}: mean {mean:.2f} %, max {mx:.2f} %, flips {rep.star_flips}/"
-                    f"{rep.stars}, {rep.iterations} it, {seconds:.0f} s",
+                    f"{rep.stars}, {rep.iterations} it, "
+                    f"{'converged' if rep.converged else 'NOT converged'} "
+                    f"(residual {rep.residual:.1e} N), {rep.faces} triangles, {wall:.0f} s "
+                    f"({cpu:.0f} s CPU)",
                     file=sys.stderr,
                 )
         if first is not None:
-            previous = None
-            for edge in edges:
-                start = time.perf_counter()
-                rep = morph_design(first, resolution=edge).report
-                seconds = time.perf_counter() - start
-                mean = rep.mean_deviation_pct or 0.0
-                tag = f"convergence {first.name} edge {edge:g} mm"
-                rows += [
-                    (f"{tag} triangles", rep.faces, ""),
-                    (f"{tag} mean deviation", mean, "%"),
-                    (f"{tag} time", seconds, "s"),
-                ]
-                if previous is not None:
-                    rows.append((f"{tag} change from previous", mean - previous, "%"))
-                previous = mean
-                print(
-                    f"{tag}: {rep.faces} triangles, mean {mean:.3f} %, {seconds:.0f} s",
-                    file=sys.stderr,
-                )
+            rows += _study(first, "convergence", [(e, 0.7 * e) for e in edges])
+            rows += _study(first, "rod edge", [(rod_study_edge, r) for r in rod_edges])
     return rows

@@ -44,7 +44,7 @@ from pmt_lab.morph.solver import (
 logger = logging.getLogger(__name__)
 
 Progress = Callable[[str], None]
-Resolution = Literal["coarse", "fine"] | float
+Resolution = Literal["coarse", "fine"] | float | tuple[float, float]
 #: Named resolutions: (membrane edge, rod-boundary edge), mm in the swollen frame.
 RESOLUTIONS: dict[str, tuple[float, float]] = {"coarse": (1.6, 1.0), "fine": (1.0, 0.7)}
 #: Designed-shape seed amplitude: the flat film starts at this fraction of the design's
@@ -63,17 +63,24 @@ __all__ = [
 
 
 def resolution_edges(resolution: Resolution) -> tuple[float, float]:
-    """(membrane edge, rod edge) in mm for a named or numeric resolution."""
+    """(membrane edge, rod edge) in mm for a named resolution, a membrane edge length
+    (rod edge 0.7 × it) or a (membrane, rod) pair."""
     if isinstance(resolution, str):
         if resolution not in RESOLUTIONS:
             raise BadInputError(
                 f"resolution must be 'coarse', 'fine' or an edge length in mm, got {resolution!r}"
             )
         return RESOLUTIONS[resolution]
-    edge = float(resolution)
+    if isinstance(resolution, tuple):
+        edge, rod_edge = (float(v) for v in resolution)
+    else:
+        edge = float(resolution)
+        rod_edge = 0.7 * edge
     if not 0.2 <= edge <= 10.0:
         raise BadInputError(f"resolution edge length must be in [0.2, 10] mm, got {edge}")
-    return edge, 0.7 * edge
+    if not 0.1 <= rod_edge <= 10.0:
+        raise BadInputError(f"rod edge length must be in [0.1, 10] mm, got {rod_edge}")
+    return edge, rod_edge
 
 
 @dataclass

@@ -98,3 +98,11 @@ def test_star_flips_count_the_mirror_image() -> None:
     assert star_flips(design, mesh, Star.folded) == (0, 1)
     mirrored = Star.folded * np.array([1.0, 1.0, -1.0])
     assert star_flips(design, mesh, mirrored) == (1, 1)
+
+
+def test_resolution_pairs() -> None:
+    assert resolution_edges("coarse") == (1.6, 1.0)
+    assert resolution_edges(2.0) == (2.0, pytest.approx(1.4))
+    assert resolution_edges((1.6, 0.5)) == (1.6, 0.5)
+    with pytest.raises(BadInputError, match="rod edge"):
+        resolution_edges((1.6, 0.01))
