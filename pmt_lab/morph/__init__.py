@@ -2,7 +2,7 @@
 
 Pipeline: rod/membrane regions (from a design's crease pattern or from the exposed
 bitmap) -> conforming flat mesh -> neo-Hookean stretching + hinge bending with the
-measured moduli -> continuation in shrinkage with damped Newton on the exact Hessian ->
+measured moduli -> continuation in shrinkage with Newton on the exact Hessian ->
 dried shape, report, STL. Core code: never imports textual, a simulator or the CLI.
 
 Public API

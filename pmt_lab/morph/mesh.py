@@ -11,7 +11,9 @@ hexagonal lattice of points (near-equilateral triangles, which the hinge bending
 needs to match plate theory); a Delaunay triangulation is split along missing segments
 until every constraint segment is a mesh edge (conforming Delaunay). Every triangle then
 lies wholly inside one material: there are no mixed triangles, which would fake rod
-strain.
+strain. The two sides of a rod strip are sampled face to face, so a strip one triangle
+across bends like a plate (staggered samples make its hinges oblique and its bending
+up to 8× too stiff), and flat hull slivers on the film's edge are dropped.
 
 Two sources of regions: rod polygons straight from geometry (crease polylines buffered
 by the rod width) and a binary bitmap (pixel pitch in mm), vectorised by marching squares
@@ -147,6 +149,106 @@ def _resample_path(path: FloatArray, step: float) -> FloatArray:
     return np.vstack(out)
 
 
+def _align_rod_sides(
+    paths: list[FloatArray], on_rod: list[bool], step: float, across: float
+) -> list[FloatArray]:
+    """Give every rod-boundary sample a partner straight across its rod.
+
+    A rod strip is one triangle across. With the two sides sampled independently the
+    triangles zigzag and every hinge inside the strip is oblique to the rod: the hinge
+    energy of lengthwise bending comes out 8–14× plate theory, and changes with the
+    rod edge. With samples facing each other the strip is a row of rectangles whose
+    cross edges carry the bending (0.87–0.93 × plate theory at any rod edge, the
+    cylinder calibration) and whose diagonals stay flat. So the foot of the
+    perpendicular from each sample onto a parallel rod boundary within ``across`` mm is
+    added to that boundary (samples closer than the merge spacing are not duplicated).
+
+    Parameters
+    ----------
+    paths : list of (k, 2) float
+        Resampled boundary polylines, mm (closed ones repeat their first point).
+    on_rod
+        Which paths are rod boundaries.
+    step
+        Rod edge length, mm.
+    across
+        Largest distance to the facing side, mm (about three rod widths).
+    """
+    rod_paths = [i for i, r in enumerate(on_rod) if r]
+    if not rod_paths:
+        return paths
+    starts = np.vstack([paths[i][:-1] for i in rod_paths])
+    ends = np.vstack([paths[i][1:] for i in rod_paths])
+    seg_path = np.concatenate([np.full(len(paths[i]) - 1, i) for i in rod_paths])
+    seg_index = np.concatenate([np.arange(len(paths[i]) - 1) for i in rod_paths])
+    # samples with their tangent (mean direction of the two segments at them)
+    samples, tangents = [], []
+    for i in rod_paths:
+        path = paths[i]
+        d = np.diff(path, axis=0)
+        d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-300)
+        t = np.vstack([d[:1], d[:-1] + d[1:], d[-1:]])
+        samples.append(path)
+        tangents.append(t / np.maximum(np.linalg.norm(t, axis=1, keepdims=True), 1e-300))
+    pts = np.vstack(samples)
+    tan = np.vstack(tangents)
+    tree = shapely.STRtree(shapely.linestrings(np.stack([starts, ends], axis=1)))
+    si, sj = tree.query(shapely.points(pts), predicate="dwithin", distance=across)
+    a, ab = starts[sj], ends[sj] - starts[sj]
+    length2 = np.einsum("ij,ij->i", ab, ab)
+    t = np.einsum("ij,ij->i", pts[si] - a, ab) / np.maximum(length2, 1e-300)
+    foot = a + t[:, None] * ab
+    gap = foot - pts[si]
+    dist = np.linalg.norm(gap, axis=1)
+    unit_ab = ab / np.sqrt(np.maximum(length2, 1e-300))[:, None]
+    unit_gap = gap / np.maximum(dist, 1e-300)[:, None]
+    ok = (dist > MIN_VERTEX_SPACING * step) & (dist <= across) & (t > 0.0) & (t < 1.0)
+    ok &= np.abs(np.einsum("ij,ij->i", tan[si], unit_gap)) < 0.3  # straight across
+    cross = tan[si, 0] * unit_ab[:, 1] - tan[si, 1] * unit_ab[:, 0]
+    ok &= np.abs(cross) < 0.3  # onto a parallel side
+    si, sj, t, foot, dist = si[ok], sj[ok], t[ok], foot[ok], dist[ok]
+    order = np.lexsort((dist, si))
+    first = np.ones(len(order), dtype=bool)
+    first[1:] = si[order][1:] != si[order][:-1]
+    nearest = order[first]  # the facing side is the nearest parallel one
+    # the side that comes first (path, then position) sets the samples of a facing
+    # pair of sides; the other side's samples facing it give way to the feet
+    sample_path = np.concatenate([np.full(len(paths[i]), i) for i in rod_paths])
+    sample_index = np.concatenate([np.arange(len(paths[i])) for i in rod_paths])
+    target_path, target_index = seg_path[sj[nearest]], seg_index[sj[nearest]]
+    source = (sample_path[si[nearest]], sample_index[si[nearest]])
+    master = (source[0] < target_path) | ((source[0] == target_path) & (source[1] < target_index))
+    drop = {(int(source[0][k]), int(source[1][k])) for k in np.flatnonzero(~master)}
+    added: dict[tuple[int, int], list[tuple[float, FloatArray]]] = {}
+    for k in nearest[master]:
+        key = (int(seg_path[sj[k]]), int(seg_index[sj[k]]))
+        added.setdefault(key, []).append((float(t[k]), foot[k]))
+    spacing = MIN_VERTEX_SPACING * step
+    out = list(paths)
+    for i in rod_paths:
+        path = paths[i]
+        d = np.diff(path, axis=0)
+        turn = np.abs(d[:-1, 0] * d[1:, 1] - d[:-1, 1] * d[1:, 0])
+        corner = np.ones(len(path), dtype=bool)  # ends and bends stay
+        corner[1:-1] = turn > 1e-9 * np.maximum(np.einsum("ij,ij->i", d[:-1], d[:-1]), 1e-300)
+        points = []
+        for k in range(len(path) - 1):
+            if corner[k] or (i, k) not in drop:
+                points.append(path[k])
+            for _, q in sorted(added.get((i, k), []), key=lambda item: item[0]):
+                points.append(q)
+        points.append(path[-1])
+        kept = [points[0]]
+        for q in points[1:-1]:
+            if np.linalg.norm(q - kept[-1]) >= spacing:
+                kept.append(q)
+        if np.linalg.norm(points[-1] - kept[-1]) < spacing and len(kept) > 1:
+            kept.pop()
+        kept.append(points[-1])
+        out[i] = np.asarray(kept)
+    return out
+
+
 def _hex_lattice(bounds: tuple[float, float, float, float], step: float) -> FloatArray:
     x0, y0, x1, y1 = bounds
     dy = step * np.sqrt(3.0) / 2.0
@@ -208,16 +310,23 @@ def conforming_mesh(
         else film_mp.boundary
     )
     rod_lines = rod_mp.boundary.buffer(1e-6 * edge_length) if len(rod_mp.geoms) else None
-    pts_list: list[FloatArray] = []
-    segs_list: list[IntArray] = []
-    offset = 0
+    paths: list[FloatArray] = []
+    on_rod: list[bool] = []
     for piece in getattr(lines, "geoms", [lines]):
         coords = np.asarray(piece.coords)
         if len(coords) < 2:
             continue
-        on_rod = rod_lines is not None and bool(rod_lines.contains(piece))
+        rod_piece = rod_lines is not None and bool(rod_lines.contains(piece))
         coords = _decimate(coords, MIN_VERTEX_SPACING * rod_step)
-        path = _resample_path(coords, rod_step if on_rod else edge_length)
+        paths.append(_resample_path(coords, rod_step if rod_piece else edge_length))
+        on_rod.append(rod_piece)
+    if len(rod_mp.geoms):
+        width = 2.0 * rod_mp.area / max(rod_mp.length, 1e-12)  # a strip's width
+        paths = _align_rod_sides(paths, on_rod, rod_step, min(0.75 * rod_step, 3.0 * width))
+    pts_list: list[FloatArray] = []
+    segs_list: list[IntArray] = []
+    offset = 0
+    for path in paths:
         idx = offset + np.arange(len(path))
         segs_list.append(np.column_stack([idx[:-1], idx[1:]]))
         pts_list.append(path)

@@ -5,12 +5,14 @@ solver.py
 The film model (mesh + materials + shrinkage) and its static equilibrium.
 
 Continuation in shrinkage: the rest ratios go from 1 (as exposed) to ``r`` and ``s`` in
-``steps`` increments, each solved from the previous one (stiff rods cannot rotate out of
-plane within one linearisation from flat). Each increment runs damped Newton
-(Levenberg–Marquardt) on the exact sparse Hessian: solve ``(H + λ diag H) d = −g`` by
-sparse LU, accept the step when the energy drops (then ``λ /= 4``), else ``λ *= 8``.
-The last increment stops only when the largest vertex displacement of a step *and* the
-largest gradient entry are both below their tolerances.
+adaptive increments, each started from the secant through the last two equilibria (stiff
+rods cannot rotate out of plane within one linearisation from flat). Each increment runs
+Newton's method on the exact sparse Hessian with the film's rigid motion held by six
+coordinates: pure Newton where the Hessian is positive definite (pivot signs of a
+symmetric LU), the smallest diagonal shift that makes it so where it is not, and an
+Armijo backtracking line search. The last increment stops only when the largest vertex
+move of a full Newton correction *and* the largest gradient entry are both below their
+tolerances.
 """
 
 from __future__ import annotations

@@ -102,7 +102,7 @@ def test_star_flips_count_the_mirror_image() -> None:
 
 def test_resolution_pairs() -> None:
     assert resolution_edges("coarse") == (1.6, 1.0)
-    assert resolution_edges(2.0) == (2.0, pytest.approx(1.4))
+    assert resolution_edges(2.0) == pytest.approx((2.0, 1.4))
     assert resolution_edges((1.6, 0.5)) == (1.6, 0.5)
     with pytest.raises(BadInputError, match="rod edge"):
         resolution_edges((1.6, 0.01))

@@ -306,9 +306,36 @@ def test_gauge_holds_exactly_the_rigid_motions() -> None:
 def test_newton_converges_quadratically_at_the_end() -> None:
     w, length = 8.0, 16.0
     mesh = conforming_mesh(box(0, 0, length, w), box(0, w / 2 - 0.2, length, w / 2 + 0.2), 1.5)
+    model = FilmModel(mesh)
     rng = np.random.default_rng(2)
-    x, rep = solve(FilmModel(mesh), seed_z=0.05 * rng.standard_normal(len(mesh.vertices)))
+    x, rep = solve(model, seed_z=0.05 * rng.standard_normal(len(mesh.vertices)))
     assert rep.converged and rep.residual < 1e-4 and rep.last_step < 1e-5
-    final = [r for (k, _, _, r) in rep.history if k == rep.history[-1][0]]
-    # pure Newton at the end: the residual falls by orders of magnitude per step
-    assert len(final) >= 3 and final[-1] < 1e-3 * final[-3]
+    # pure Newton from there: two more steps take the residual to rounding level
+    _, its, residual, _, _ = newton(model, x, 2, 0.0, 0.0)
+    assert its >= 1
+    assert residual < max(1e-3 * rep.residual, 1e-10)
+
+
+@pytest.mark.parametrize("rod_edge", [1.5, 1.0, 0.7, 0.5])
+def test_rod_strip_bends_like_a_plate_at_any_rod_edge(rod_edge: float) -> None:
+    """A rod one triangle across: with its sides sampled face to face, lengthwise
+    bending costs the plate energy D w κ² / 2 per length (staggered sides: up to 8×)."""
+    from shapely import affinity
+    from shapely.geometry import Polygon
+
+    w, length, big_r, turn = 0.26, 20.0, 20.0, 17.0
+    # the top side starts 0.37 mm later: independent resampling would stagger the sides
+    rod = Polygon([(-1.0, 0), (length + 1, 0), (length + 1, w), (-0.63, w)])
+    film = box(0, -3, length, 3 + w)
+    rod = affinity.rotate(rod, turn, origin=(0, 0))
+    film = affinity.rotate(film, turn, origin=(0, 0))
+    mesh = conforming_mesh(film, rod, 1.6, rod_edge)
+    hinge, hinge_faces = hinges(mesh.faces)
+    inside = mesh.rod[hinge_faces].all(axis=1)
+    k = en.hinge_stiffness(mesh.vertices, mesh.faces, hinge, hinge_faces, np.ones(len(mesh.faces)))
+    c, s = np.cos(np.radians(turn)), np.sin(np.radians(turn))
+    u = mesh.vertices[:, 0] * c + mesh.vertices[:, 1] * s
+    v = -mesh.vertices[:, 0] * s + mesh.vertices[:, 1] * c
+    x = np.column_stack([big_r * np.sin(u / big_r), v, big_r * (1 - np.cos(u / big_r))])
+    energy = float(np.sum((k * en.dihedral(x, hinge) ** 2)[inside]))
+    assert energy == pytest.approx(0.5 / big_r**2 * w * length, rel=0.10)
