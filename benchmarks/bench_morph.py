@@ -31,9 +31,11 @@ from pmt_lab.design.materials import Perimeter
 from pmt_lab.design.pipeline import DesignParameters, design
 from pmt_lab.design.targets import builtin_target
 from pmt_lab.errors import PmtLabError
-from pmt_lab.morph import MorphReport, Resolution, morph_design
+from pmt_lab.morph import MorphReport, Resolution, SolverOptions, morph_design
 
 Row = tuple[str, float, str]
+#: Further Newton steps after convergence whose largest vertex move each cell reports.
+CHECK_STEPS = 20
 
 
 def _resolution(text: str) -> Resolution:
@@ -56,11 +58,17 @@ def _design_dir(root: Path, name: str, perimeter: str, rings: int) -> Path:
     return out
 
 
-def _morph(folder: Path, resolution: Resolution) -> tuple[MorphReport, float, float]:
-    """Report, wall seconds, CPU seconds (this process, all threads)."""
+def _morph(
+    folder: Path, resolution: Resolution, check: int = 0
+) -> tuple[MorphReport, float, float]:
+    """Report, wall seconds, CPU seconds (this process, all threads), both without the
+    ``check`` further Newton steps after convergence."""
     wall, cpu = time.perf_counter(), time.process_time()
-    report = morph_design(folder, resolution=resolution).report
-    return report, time.perf_counter() - wall, time.process_time() - cpu
+    options = SolverOptions(check_steps=check)
+    report = morph_design(folder, resolution=resolution, options=options).report
+    wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+    check_wall, check_cpu = report.extra.get("check_seconds", (0.0, 0.0))
+    return report, wall - check_wall, cpu - check_cpu
 
 
 def _study(first: Path, tag: str, resolutions: list[tuple[float, float]]) -> list[Row]:
@@ -115,7 +123,8 @@ def main() -> list[Row]:
                     print(f"{tag}: design failed: {exc}", file=sys.stderr)
                     continue
                 first = first or folder
-                rep, wall, cpu = _morph(folder, resolution)
+                rep, wall, cpu = _morph(folder, resolution, CHECK_STEPS)
+                moved = rep.check_move_mm if rep.check_move_mm is not None else -1.0
                 mean = rep.mean_deviation_pct if rep.mean_deviation_pct is not None else -1.0
                 mx = rep.max_deviation_pct if rep.max_deviation_pct is not None else -1.0
                 rows += [
@@ -125,6 +134,7 @@ def main() -> list[Row]:
                     (f"{tag} Newton iterations", rep.iterations, ""),
                     (f"{tag} converged", float(rep.converged), ""),
                     (f"{tag} residual", rep.residual, "N"),
+                    (f"{tag} move over {CHECK_STEPS} more Newton steps", moved, "mm"),
                     (f"{tag} triangles", rep.faces, ""),
                     (f"{tag} time", wall, "s"),
                     (f"{tag} CPU time", cpu, "s"),
@@ -133,8 +143,8 @@ def main() -> list[Row]:
                     f"{tag}: mean {mean:.2f} %, max {mx:.2f} %, flips {rep.star_flips}/"
                     f"{rep.stars}, {rep.iterations} it, "
                     f"{'converged' if rep.converged else 'NOT converged'} "
-                    f"(residual {rep.residual:.1e} N), {rep.faces} triangles, {wall:.0f} s "
-                    f"({cpu:.0f} s CPU)",
+                    f"(residual {rep.residual:.1e} N, {CHECK_STEPS} more steps move "
+                    f"{moved:.1e} mm), {rep.faces} triangles, {wall:.0f} s ({cpu:.0f} s CPU)",
                     file=sys.stderr,
                 )
         if first is not None:

@@ -114,6 +114,10 @@ class MorphReport:
         their few triangles are labelled by centroid.
     mean_deviation_pct, max_deviation_pct
         Against the target (evaluation metric), None without a target.
+    check_move_mm
+        Largest vertex move of ``SolverOptions.check_steps`` further Newton steps from
+        the converged shape, mm (None: not checked); ``extra["check_seconds"]`` holds
+        that check's (wall, CPU) seconds, which ``seconds`` includes.
     """
 
     energy: float
@@ -137,6 +141,7 @@ class MorphReport:
     mirror_branch: bool = False
     mean_deviation_pct: float | None = None
     max_deviation_pct: float | None = None
+    check_move_mm: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
@@ -246,6 +251,10 @@ def _report(
         membrane_ratio=materials.membrane_ratio,
         thickness_mm=materials.thickness,
         unrecovered_segments=mesh.unrecovered,
+        check_move_mm=solved.check_move,
+        extra={"check_seconds": list(solved.check_seconds)}
+        if solved.check_move is not None
+        else {},
     )
 
 

@@ -98,6 +98,10 @@ class SolverOptions:
         Intermediate increments stop at this multiple of ``xtol`` and ``gtol``.
     min_increment, max_increment
         Bounds of the shrinkage increment (fraction of the whole shrinkage).
+    check_steps
+        After a converged solve, take this many further Newton steps with zero
+        tolerances and report how far they move the shape (``SolveReport.check_move``);
+        the converged shape is returned. 0: no check.
     max_iterations
         Newton iterations allowed in the last increment.
     xtol
@@ -114,6 +118,7 @@ class SolverOptions:
     step_tolerance: float = 100.0
     min_increment: float = 1.0 / 64.0
     max_increment: float = 0.25
+    check_steps: int = 0
     max_iterations: int = 200
     xtol: float = 1e-5
     gtol: float = 1e-4
@@ -146,6 +151,11 @@ class SolveReport:
         Mesh size.
     history
         (increment, iteration, energy, residual) per accepted Newton step.
+    check_move
+        Largest vertex move over ``SolverOptions.check_steps`` further Newton steps from
+        the converged shape, mm (None: not checked).
+    check_seconds
+        (wall, CPU) seconds of that check, not included in ``seconds``.
     """
 
     energy: float
@@ -159,6 +169,8 @@ class SolveReport:
     vertices: int
     faces: int
     history: list[tuple[int, int, float, float]] = field(default_factory=list, repr=False)
+    check_move: float | None = None
+    check_seconds: tuple[float, float] = (0.0, 0.0)
 
 
 class FilmModel:
@@ -596,6 +608,17 @@ def solve(
     if not np.all(np.isfinite(x)):
         raise WorkFailedError("morph solver diverged (non-finite positions)")
     logger.debug("morph solver: %s", stats)
+    seconds = time.perf_counter() - start
+    check_move = None
+    check_start = time.perf_counter(), time.process_time()
+    if converged and opts.check_steps > 0:
+        # convergence is demonstrated, not assumed: more steps must not move the shape
+        moved, *_ = newton(model, x, opts.check_steps, 0.0, 0.0, max_move=opts.max_move * edge)
+        check_move = float(np.linalg.norm(moved - x, axis=1).max())
+    check_seconds = (
+        time.perf_counter() - check_start[0],
+        time.process_time() - check_start[1],
+    )
     energy = model.energy(x)
     lam = model.stretches(x)
     rod = model.mesh.rod
@@ -610,10 +633,12 @@ def solve(
         converged=bool(converged),
         max_rod_strain=max_rod,
         membrane_stretch=stretch,
-        seconds=time.perf_counter() - start,
+        seconds=seconds,
         vertices=n,
         faces=len(model.mesh.faces),
         history=history,
+        check_move=check_move,
+        check_seconds=check_seconds,
     )
     logger.info(
         "morph: E %.6g N·mm, %d iterations, residual %.2e N, %s in %.1f s",

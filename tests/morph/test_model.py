@@ -84,6 +84,13 @@ def test_converged_shape_does_not_move() -> None:
     # 20 more Newton steps move no vertex by more than 0.1 µm
     assert np.linalg.norm(x2 - x, axis=1).max() < 1e-4
     assert residual <= rep.residual * 10 + 1e-9
+    # the solver's own check does the same
+    _, checked = solve(
+        model,
+        seed_z=0.05 * np.random.default_rng(2).standard_normal(len(mesh.vertices)),
+        options=SolverOptions(check_steps=20),
+    )
+    assert checked.check_move is not None and checked.check_move < 1e-4
 
 
 def test_mesh_conforms_to_rods() -> None:
