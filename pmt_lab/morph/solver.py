@@ -518,6 +518,34 @@ def membrane_edge(mesh: FilmMesh) -> float:
     return float(np.mean(np.linalg.norm(p - np.roll(p, 1, axis=1), axis=2)))
 
 
+def level_with_flat(x: FloatArray, flat: FloatArray) -> FloatArray:
+    """The shape moved rigidly onto its flat film (least squares, Kabsch).
+
+    The solver holds six coordinates (:func:`gauge_dofs`), which leaves the dried film
+    in an arbitrary tilt; this puts it back where it lay flat, as on the bench (the
+    scanner looks down +z).
+
+    Parameters
+    ----------
+    x : (n, 3) float
+        Shape, mm.
+    flat : (n, 2) float
+        Flat positions, mm (z = 0).
+
+    Returns
+    -------
+    (n, 3) float
+        The same shape, rotated and translated, mm.
+    """
+    p = np.asanyarray(x, dtype=np.float64)
+    q = np.column_stack([flat, np.zeros(len(flat))])
+    pc, qc = p.mean(axis=0), q.mean(axis=0)
+    u, _, vt = np.linalg.svd((p - pc).T @ (q - qc))
+    d = np.sign(np.linalg.det(u @ vt)) or 1.0
+    rotation = u @ np.diag([1.0, 1.0, d]) @ vt
+    return np.asarray((p - pc) @ rotation + qc)
+
+
 def _predict(
     model: FilmModel,
     x: FloatArray,
@@ -607,6 +635,7 @@ def solve(
             dt = max(opts.min_increment, 0.5 * dt)
     if not np.all(np.isfinite(x)):
         raise WorkFailedError("morph solver diverged (non-finite positions)")
+    x = level_with_flat(x, flat)
     logger.debug("morph solver: %s", stats)
     seconds = time.perf_counter() - start
     check_move = None

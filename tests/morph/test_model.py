@@ -346,3 +346,22 @@ def test_rod_strip_bends_like_a_plate_at_any_rod_edge(rod_edge: float) -> None:
     x = np.column_stack([big_r * np.sin(u / big_r), v, big_r * (1 - np.cos(u / big_r))])
     energy = float(np.sum((k * en.dihedral(x, hinge) ** 2)[inside]))
     assert energy == pytest.approx(0.5 / big_r**2 * w * length, rel=0.10)
+
+
+def test_level_with_flat_undoes_a_rigid_motion() -> None:
+    from scipy.spatial.transform import Rotation
+
+    from pmt_lab.morph.solver import level_with_flat
+
+    rng = np.random.default_rng(9)
+    flat = rng.uniform(0, 10, (40, 2))
+    shape = np.column_stack([flat, 0.1 * rng.standard_normal(40)])
+    moved = shape @ Rotation.from_rotvec([0.3, -0.2, 1.0]).as_matrix().T + [5.0, -2.0, 7.0]
+    back = level_with_flat(moved, flat)
+    # the same shape (all distances kept), back where it lay flat
+    np.testing.assert_allclose(
+        np.linalg.norm(back[:, None] - back[None], axis=2),
+        np.linalg.norm(shape[:, None] - shape[None], axis=2),
+        atol=1e-9,
+    )
+    assert np.abs(back[:, :2] - flat).max() < 0.1
