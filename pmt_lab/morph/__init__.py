@@ -2,7 +2,7 @@
 
 Pipeline: rod/membrane regions (from a design's crease pattern or from the exposed
 bitmap) -> conforming flat mesh -> neo-Hookean stretching + hinge bending with the
-measured moduli -> continuation in shrinkage with damped Newton on the exact Hessian ->
+measured moduli -> continuation in shrinkage with Newton on the exact Hessian ->
 dried shape, report, STL. Core code: never imports textual, a simulator or the CLI.
 
 Public API
@@ -44,7 +44,7 @@ from pmt_lab.morph.solver import (
 logger = logging.getLogger(__name__)
 
 Progress = Callable[[str], None]
-Resolution = Literal["coarse", "fine"] | float
+Resolution = Literal["coarse", "fine"] | float | tuple[float, float]
 #: Named resolutions: (membrane edge, rod-boundary edge), mm in the swollen frame.
 RESOLUTIONS: dict[str, tuple[float, float]] = {"coarse": (1.6, 1.0), "fine": (1.0, 0.7)}
 #: Designed-shape seed amplitude: the flat film starts at this fraction of the design's
@@ -63,17 +63,24 @@ __all__ = [
 
 
 def resolution_edges(resolution: Resolution) -> tuple[float, float]:
-    """(membrane edge, rod edge) in mm for a named or numeric resolution."""
+    """(membrane edge, rod edge) in mm for a named resolution, a membrane edge length
+    (rod edge 0.7 × it) or a (membrane, rod) pair."""
     if isinstance(resolution, str):
         if resolution not in RESOLUTIONS:
             raise BadInputError(
                 f"resolution must be 'coarse', 'fine' or an edge length in mm, got {resolution!r}"
             )
         return RESOLUTIONS[resolution]
-    edge = float(resolution)
+    if isinstance(resolution, tuple):
+        edge, rod_edge = (float(v) for v in resolution)
+    else:
+        edge = float(resolution)
+        rod_edge = 0.7 * edge
     if not 0.2 <= edge <= 10.0:
         raise BadInputError(f"resolution edge length must be in [0.2, 10] mm, got {edge}")
-    return edge, 0.7 * edge
+    if not 0.1 <= rod_edge <= 10.0:
+        raise BadInputError(f"rod edge length must be in [0.1, 10] mm, got {rod_edge}")
+    return edge, rod_edge
 
 
 @dataclass
@@ -107,6 +114,10 @@ class MorphReport:
         their few triangles are labelled by centroid.
     mean_deviation_pct, max_deviation_pct
         Against the target (evaluation metric), None without a target.
+    check_move_mm
+        Largest vertex move of ``SolverOptions.check_steps`` further Newton steps from
+        the converged shape, mm (None: not checked); ``extra["check_seconds"]`` holds
+        that check's (wall, CPU) seconds, which ``seconds`` includes.
     """
 
     energy: float
@@ -130,6 +141,7 @@ class MorphReport:
     mirror_branch: bool = False
     mean_deviation_pct: float | None = None
     max_deviation_pct: float | None = None
+    check_move_mm: float | None = None
     extra: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
@@ -239,6 +251,10 @@ def _report(
         membrane_ratio=materials.membrane_ratio,
         thickness_mm=materials.thickness,
         unrecovered_segments=mesh.unrecovered,
+        check_move_mm=solved.check_move,
+        extra={"check_seconds": list(solved.check_seconds)}
+        if solved.check_move is not None
+        else {},
     )
 
 

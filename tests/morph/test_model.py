@@ -90,6 +90,13 @@ def test_converged_shape_does_not_move() -> None:
     # 20 more Newton steps move no vertex by more than 0.1 µm
     assert np.linalg.norm(x2 - x, axis=1).max() < 1e-4
     assert residual <= rep.residual * 10 + 1e-9
+    # the solver's own check does the same
+    _, checked = solve(
+        model,
+        seed_z=0.05 * np.random.default_rng(2).standard_normal(len(mesh.vertices)),
+        options=SolverOptions(check_steps=20),
+    )
+    assert checked.check_move is not None and checked.check_move < 1e-4
 
 
 def test_mesh_conforms_to_rods() -> None:
@@ -326,3 +333,103 @@ def test_reembed_holds_rods_and_moves_membrane() -> None:
     np.testing.assert_allclose(got[rod], length[rod], rtol=1e-3)
     # the membrane could not all shrink by 10 % with the rods held, but it moved that way
     assert np.all(got[~rod] < length[~rod])
+
+
+def test_boundary_slivers_are_dropped() -> None:
+    from pmt_lab.morph.mesh import _drop_boundary_slivers, face_quality
+
+    # a square fanned around a vertex 1e-7 mm inside its bottom edge: the bottom
+    # triangle is a hull sliver; dropping it leaves a manifold mesh of three triangles
+    v = np.array([[0.0, 0.0], [2.0, 0.0], [2.0, 2.0], [0.0, 2.0], [1.0, 1e-7]])
+    f = np.array([[0, 1, 4], [1, 2, 4], [2, 3, 4], [3, 0, 4]])
+    mesh = _drop_boundary_slivers(FilmMesh(v, f, np.zeros(4, dtype=bool)))
+    assert len(mesh.faces) == 3
+    assert face_quality(mesh.vertices, mesh.faces).min() > 0.1
+    # a sliver whose apex is already on the boundary stays (dropping it would pinch)
+    v2 = np.array([[0.0, 0.0], [2.0, 0.0], [1.0, 1e-7], [1.0, 2.0]])
+    f2 = np.array([[0, 1, 2], [0, 2, 3]])
+    kept = _drop_boundary_slivers(FilmMesh(v2, f2, np.zeros(2, dtype=bool)))
+    assert len(kept.faces) == 2
+
+
+def test_disk_mesh_has_no_boundary_slivers() -> None:
+    from pmt_lab.morph.mesh import MIN_BOUNDARY_QUALITY, boundary_edges, face_quality
+
+    # a disk outline (many nearly collinear samples) with crossing rods
+    rods = box(-9, -0.13, 9, 0.13).union(box(-0.13, -9, 0.13, 9))
+    mesh = conforming_mesh(Point(0, 0).buffer(8.0, quad_segs=64), rods, 1.6, 1.0)
+    quality = face_quality(mesh.vertices, mesh.faces)
+    # triangles with two corners on the film's edge
+    edge_faces = np.isin(mesh.faces, boundary_edges(mesh.faces)).sum(axis=1) >= 2
+    assert quality[edge_faces].min() >= MIN_BOUNDARY_QUALITY
+
+
+def test_gauge_holds_exactly_the_rigid_motions() -> None:
+    from pmt_lab.morph.solver import gauge_dofs
+
+    rng = np.random.default_rng(7)
+    x = rng.standard_normal((30, 3)) * np.array([10.0, 8.0, 1.0])
+    held = gauge_dofs(x)
+    assert len(set(held.tolist())) == 6
+    # translations and infinitesimal rotations, restricted to the held coordinates
+    motions = [np.tile(np.eye(3)[k], (len(x), 1)) for k in range(3)]
+    motions += [np.cross(np.eye(3)[k], x) for k in range(3)]
+    restricted = np.array([m.reshape(-1)[held] for m in motions])
+    assert np.linalg.matrix_rank(restricted, tol=1e-8) == 6
+
+
+def test_newton_converges_quadratically_at_the_end() -> None:
+    w, length = 8.0, 16.0
+    mesh = conforming_mesh(box(0, 0, length, w), box(0, w / 2 - 0.2, length, w / 2 + 0.2), 1.5)
+    model = FilmModel(mesh)
+    rng = np.random.default_rng(2)
+    x, rep = solve(model, seed_z=0.05 * rng.standard_normal(len(mesh.vertices)))
+    assert rep.converged and rep.residual < 1e-4 and rep.last_step < 1e-5
+    # pure Newton from there: two more steps take the residual to rounding level
+    _, its, residual, _, _ = newton(model, x, 2, 0.0, 0.0)
+    assert its >= 1
+    assert residual < max(1e-3 * rep.residual, 1e-10)
+
+
+@pytest.mark.parametrize("rod_edge", [1.5, 1.0, 0.7, 0.5])
+def test_rod_strip_bends_like_a_plate_at_any_rod_edge(rod_edge: float) -> None:
+    """A rod one triangle across: with its sides sampled face to face, lengthwise
+    bending costs the plate energy D w κ² / 2 per length (staggered sides: up to 8×)."""
+    from shapely import affinity
+    from shapely.geometry import Polygon
+
+    w, length, big_r, turn = 0.26, 20.0, 20.0, 17.0
+    # the top side starts 0.37 mm later: independent resampling would stagger the sides
+    rod = Polygon([(-1.0, 0), (length + 1, 0), (length + 1, w), (-0.63, w)])
+    film = box(0, -3, length, 3 + w)
+    rod = affinity.rotate(rod, turn, origin=(0, 0))
+    film = affinity.rotate(film, turn, origin=(0, 0))
+    mesh = conforming_mesh(film, rod, 1.6, rod_edge)
+    hinge, hinge_faces = hinges(mesh.faces)
+    inside = mesh.rod[hinge_faces].all(axis=1)
+    k = en.hinge_stiffness(mesh.vertices, mesh.faces, hinge, hinge_faces, np.ones(len(mesh.faces)))
+    c, s = np.cos(np.radians(turn)), np.sin(np.radians(turn))
+    u = mesh.vertices[:, 0] * c + mesh.vertices[:, 1] * s
+    v = -mesh.vertices[:, 0] * s + mesh.vertices[:, 1] * c
+    x = np.column_stack([big_r * np.sin(u / big_r), v, big_r * (1 - np.cos(u / big_r))])
+    energy = float(np.sum((k * en.dihedral(x, hinge) ** 2)[inside]))
+    assert energy == pytest.approx(0.5 / big_r**2 * w * length, rel=0.10)
+
+
+def test_level_with_flat_undoes_a_rigid_motion() -> None:
+    from scipy.spatial.transform import Rotation
+
+    from pmt_lab.morph.solver import level_with_flat
+
+    rng = np.random.default_rng(9)
+    flat = rng.uniform(0, 10, (40, 2))
+    shape = np.column_stack([flat, 0.1 * rng.standard_normal(40)])
+    moved = shape @ Rotation.from_rotvec([0.3, -0.2, 1.0]).as_matrix().T + [5.0, -2.0, 7.0]
+    back = level_with_flat(moved, flat)
+    # the same shape (all distances kept), back where it lay flat
+    np.testing.assert_allclose(
+        np.linalg.norm(back[:, None] - back[None], axis=2),
+        np.linalg.norm(shape[:, None] - shape[None], axis=2),
+        atol=1e-9,
+    )
+    assert np.abs(back[:, :2] - flat).max() < 0.1
