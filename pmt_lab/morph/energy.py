@@ -580,3 +580,92 @@ def gauss_energy(
     if h is None:
         return energy, grad, None
     return energy, grad, -np.einsum("mc,mcij->mij", weights, h)
+
+
+# --- rod fibres -------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class FibreRest:
+    """Rest data of the rod fibres at one shrinkage.
+
+    Attributes
+    ----------
+    weights : (f, 3) float
+        ``w`` with ``F d = Σ_k w_k x_k``: the deformed image of the unit fibre direction
+        ``d`` (flat frame), 1/mm × mm.
+    ratio2 : (f,) float
+        Squared rest stretch of the fibre (its shrink ratio squared).
+    coefficient : (f,) float
+        ``Y_f Ā h``, N·mm: the energy is ``coefficient / 2 · ε²``.
+    """
+
+    weights: FloatArray
+    ratio2: FloatArray
+    coefficient: FloatArray
+
+
+def fibre_rest(
+    flat: FloatArray,
+    faces: IntArray,
+    direction: FloatArray,
+    ratio: FloatArray,
+    thickness: FloatArray,
+    modulus: FloatArray,
+) -> FibreRest:
+    """Fibre rest data for the triangles ``faces`` with unit flat directions.
+
+    Parameters
+    ----------
+    flat : (n, 2) float
+        Flat positions, mm.
+    faces : (f, 3) int
+    direction : (f, 2) float
+        Unit fibre direction in the flat frame.
+    ratio, thickness, modulus : (f,) float
+        Shrink ratio, rest thickness (mm) and fibre modulus (MPa).
+    """
+    p = flat[faces]
+    d_mat = np.stack([p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]], axis=2)  # columns d1, d2
+    c = np.linalg.solve(d_mat, direction[:, :, None])[:, :, 0]
+    weights = np.column_stack([-c[:, 0] - c[:, 1], c[:, 0], c[:, 1]])
+    area = 0.5 * np.abs(np.linalg.det(d_mat)) * ratio**2
+    return FibreRest(weights, ratio**2, modulus * area * thickness)
+
+
+def fibre_energy(
+    x: FloatArray, faces: IntArray, rest: FibreRest, hessian: bool = True
+) -> tuple[float, FloatArray, FloatArray | None]:
+    """Axial energy of rod fibres, ``Σ Y_f Ā h ε² / 2``, ``ε = (|F d|² / r² − 1) / 2``.
+
+    Parameters
+    ----------
+    x : (n, 3) float
+        Positions, mm.
+    faces : (f, 3) int
+        The fibre triangles (as in :func:`fibre_rest`).
+    rest
+        From :func:`fibre_rest`.
+
+    Returns
+    -------
+    energy
+        N·mm.
+    grad : (f, 9) float
+        Per-triangle gradient blocks, N.
+    hess : (f, 9, 9) float or None
+        Exact per-triangle Hessians, N/mm.
+    """
+    w = rest.weights
+    fd = np.einsum("fk,fkj->fj", w, x[faces])
+    eps = 0.5 * (np.einsum("fj,fj->f", fd, fd) / rest.ratio2 - 1.0)
+    c = rest.coefficient
+    energy = float(0.5 * np.sum(c * eps**2))
+    d_eps = (w[:, :, None] * fd[:, None, :]).reshape(-1, 9) / rest.ratio2[:, None]
+    grad = (c * eps)[:, None] * d_eps
+    if not hessian:
+        return energy, grad, None
+    ww = np.einsum("fk,fl->fkl", w, w) / rest.ratio2[:, None, None]
+    d2_eps = np.einsum("fkl,ab->fkalb", ww, _I3).reshape(-1, 9, 9)
+    hess = c[:, None, None] * (_outer(d_eps, d_eps) + eps[:, None, None] * d2_eps)
+    return energy, grad, hess

@@ -26,7 +26,7 @@ from scipy.sparse.linalg import SuperLU, splu
 
 from pmt_lab.errors import WorkFailedError
 from pmt_lab.morph import energy as en
-from pmt_lab.morph.mesh import FilmMesh, FloatArray, boundary_edges, hinges
+from pmt_lab.morph.mesh import FilmMesh, FloatArray, IntArray, boundary_edges, hinges
 
 logger = logging.getLogger(__name__)
 
@@ -148,6 +148,46 @@ class SolveReport:
     history: list[tuple[int, int, float, float]] = field(default_factory=list, repr=False)
 
 
+#: Fraction of the rod modulus a fibre triangle keeps across its rod (shear, width).
+#: Rod strips are one constant-strain triangle across, which locks in in-plane bending
+#: (17× too stiff at 1.0 mm rod edges, 32× at 1.5 mm, against beam theory); carrying the
+#: modulus along the rod as a fibre and only this fraction isotropically brings the
+#: strip to 3–4× over 0.4–1.5 mm edges with the axial stiffness exact.
+ROD_TRANSVERSE_FRACTION = 0.05
+
+
+def rod_fibres(mesh: FilmMesh) -> tuple[IntArray, FloatArray]:
+    """Rod triangles on a rod's edge and their rod direction.
+
+    A rod triangle with an edge on the rod's boundary (next to membrane or the film's
+    edge) takes that edge's direction (the longest, if several); rod triangles inside
+    a junction carry no fibre and stay isotropic.
+
+    Returns
+    -------
+    faces : (f,) int
+        Fibre triangles.
+    direction : (f, 2) float
+        Unit fibre direction, flat frame.
+    """
+    faces = mesh.faces
+    m = len(faces)
+    local = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1)
+    key = np.sort(local, axis=2).reshape(-1, 2)
+    _, inverse = np.unique(key, axis=0, return_inverse=True)
+    owner = np.repeat(np.arange(m), 3)
+    rod_count = np.bincount(inverse.reshape(-1), mesh.rod[owner].astype(np.int64))
+    # an edge of a rod triangle on the rod's boundary: no second rod triangle shares it
+    on_boundary = (rod_count[inverse.reshape(-1)] == 1) & mesh.rod[owner]
+    on_boundary = on_boundary.reshape(m, 3)
+    vec = mesh.vertices[local[:, :, 1]] - mesh.vertices[local[:, :, 0]]
+    length = np.where(on_boundary, np.linalg.norm(vec, axis=2), -1.0)
+    fibre = np.flatnonzero(on_boundary.any(axis=1))
+    pick = np.argmax(length[fibre], axis=1)
+    d = vec[fibre, pick]
+    return fibre, d / np.linalg.norm(d, axis=1)[:, None]
+
+
 class FilmModel:
     """A patterned film: mesh, materials, and its energy at a shrinkage level.
 
@@ -163,7 +203,13 @@ class FilmModel:
         self.mesh = mesh
         self.materials = m = materials or FilmMaterials()
         self.hinge, self.hinge_faces = hinges(mesh.faces)
+        self.fibre_faces, self.fibre_direction = rod_fibres(mesh)
         self.modulus = np.where(mesh.rod, m.rod_modulus, m.membrane_modulus)
+        # fibre triangles carry the rod modulus along the rod, a fraction across it
+        self.modulus[self.fibre_faces] *= ROD_TRANSVERSE_FRACTION
+        self.fibre_modulus = np.full(
+            len(self.fibre_faces), (1.0 - ROD_TRANSVERSE_FRACTION) * m.rod_modulus
+        )
         self.final_ratio = np.where(mesh.rod, m.rod_ratio, m.membrane_ratio)
         self.assembler = en.Assembler(len(mesh.vertices), [mesh.faces, self.hinge])
         self.boundary = np.unique(boundary_edges(mesh.faces))
@@ -186,31 +232,49 @@ class FilmModel:
             self.mesh.vertices, self.mesh.faces, self.hinge, self.hinge_faces, plate
         )
         self.gauss = en.gauss_weights(self.mesh.vertices, self.mesh.faces, plate, self.boundary)
+        f = self.fibre_faces
+        self.fibre = en.fibre_rest(
+            self.mesh.vertices,
+            self.mesh.faces[f],
+            self.fibre_direction,
+            ratio[f],
+            thickness[f],
+            self.fibre_modulus,
+        )
 
     def energy(self, x: FloatArray) -> float:
         """Total energy at positions ``x`` (n, 3), N·mm."""
         e1, _, _ = en.stretch_energy(x, self.mesh.faces, self.rest, hessian=False)
         e2, _, _ = en.bend_energy(x, self.hinge, self.stiffness, hessian=False, grad_needed=False)
         e3, _, _ = en.gauss_energy(x, self.mesh.faces, self.gauss, hessian=False)
-        return e1 + e2 + e3
+        e4, _, _ = en.fibre_energy(x, self.mesh.faces[self.fibre_faces], self.fibre, False)
+        return e1 + e2 + e3 + e4
 
     def gradient(self, x: FloatArray) -> tuple[float, FloatArray]:
         """Energy and gradient (3n,)."""
         e1, g1, _ = en.stretch_energy(x, self.mesh.faces, self.rest, hessian=False)
         e2, g2, _ = en.bend_energy(x, self.hinge, self.stiffness, hessian=False)
         e3, g3, _ = en.gauss_energy(x, self.mesh.faces, self.gauss, hessian=False)
-        return e1 + e2 + e3, self.assembler.gradient([g1 + g3, g2])
+        e4, g4, _ = en.fibre_energy(x, self.mesh.faces[self.fibre_faces], self.fibre, False)
+        g1 += g3
+        g1[self.fibre_faces] += g4
+        return e1 + e2 + e3 + e4, self.assembler.gradient([g1, g2])
 
     def derivatives(self, x: FloatArray) -> tuple[float, FloatArray, sp.csr_matrix]:
         """Energy, gradient (3n,) and exact sparse Hessian (3n, 3n)."""
         e1, g1, h1 = en.stretch_energy(x, self.mesh.faces, self.rest)
         e2, g2, h2 = en.bend_energy(x, self.hinge, self.stiffness)
         e3, g3, h3 = en.gauss_energy(x, self.mesh.faces, self.gauss)
-        assert h1 is not None and h2 is not None and h3 is not None
+        e4, g4, h4 = en.fibre_energy(x, self.mesh.faces[self.fibre_faces], self.fibre)
+        assert h1 is not None and h2 is not None and h3 is not None and h4 is not None
+        g1 += g3
+        g1[self.fibre_faces] += g4
+        h1 += h3
+        h1[self.fibre_faces] += h4
         return (
-            e1 + e2 + e3,
-            self.assembler.gradient([g1 + g3, g2]),
-            self.assembler.hessian([h1 + h3, h2]),
+            e1 + e2 + e3 + e4,
+            self.assembler.gradient([g1, g2]),
+            self.assembler.hessian([h1, h2]),
         )
 
     def stretches(self, x: FloatArray) -> FloatArray:

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from scipy.sparse.linalg import spsolve
 from shapely.geometry import Point, box
 
 from pmt_lab.morph import energy as en
@@ -326,3 +327,74 @@ def test_reembed_holds_rods_and_moves_membrane() -> None:
     np.testing.assert_allclose(got[rod], length[rod], rtol=1e-3)
     # the membrane could not all shrink by 10 % with the rods held, but it moved that way
     assert np.all(got[~rod] < length[~rod])
+
+
+def test_fibre_term_matches_finite_differences() -> None:
+    mesh, x, rng = _random_state(8)
+    faces = mesh.faces[mesh.rod]
+    angle = rng.uniform(0, np.pi, len(faces))
+    direction = np.column_stack([np.cos(angle), np.sin(angle)])
+    f = len(faces)
+    rest = en.fibre_rest(
+        mesh.vertices, faces, direction, np.full(f, 0.9), np.full(f, 0.5), np.full(f, 700.0)
+    )
+    assembler = en.Assembler(len(x), [faces])
+    n = len(x)
+
+    def fun(v: Any) -> tuple[Any, Any]:
+        e, g, _ = en.fibre_energy(v.reshape(n, 3), faces, rest, hessian=False)
+        return e, assembler.gradient([g])
+
+    _, g_blocks, h_blocks = en.fibre_energy(x, faces, rest)
+    assert h_blocks is not None
+    g = assembler.gradient([g_blocks])
+    h = assembler.hessian([h_blocks]).toarray()
+    assert np.abs(_fd_check(fun, x.reshape(-1)) - g).max() <= 1e-6 * np.abs(g).max()
+    h_fd = np.array(
+        [
+            (fun(x.reshape(-1) + 1e-6 * e)[1] - fun(x.reshape(-1) - 1e-6 * e)[1]) / 2e-6
+            for e in np.eye(3 * n)
+        ]
+    )
+    assert np.abs(h_fd - h).max() <= 1e-5 * np.abs(h).max()
+
+
+def _cantilever(rod_edge: float, load: str) -> tuple[float, float]:
+    """Tip displacement of a clamped 10 × 0.26 mm rod strip and beam theory's, mm."""
+    length, width = 10.0, 0.26
+    strip = box(0, -width / 2, length, width / 2)
+    mesh = conforming_mesh(strip, strip, rod_edge, rod_edge)
+    model = FilmModel(mesh)
+    model.set_shrinkage(0.0)
+    n = len(mesh.vertices)
+    flat = np.column_stack([mesh.vertices, np.zeros(n)])
+    _, _, h = model.derivatives(flat)
+    clamped = np.flatnonzero(mesh.vertices[:, 0] < 1e-9)
+    tip = np.flatnonzero(mesh.vertices[:, 0] > length - 1e-9)
+    axis = 1 if load == "bend" else 0
+    force = np.zeros(3 * n)
+    force[3 * tip + axis] = 1e-3 / len(tip)
+    free = np.setdiff1d(np.arange(3 * n), (3 * clamped[:, None] + np.arange(3)).ravel())
+    free = free[free % 3 != 2]  # in plane
+    u = np.zeros(3 * n)
+    u[free] = spsolve(h[free][:, free].tocsc(), force[free])
+    m = model.materials
+    modulus, thickness = m.rod_modulus, m.thickness * m.swelling
+    if load == "bend":
+        theory = 1e-3 * length**3 / (3 * modulus * thickness * width**3 / 12)
+    else:
+        theory = 1e-3 * length / (modulus * thickness * width)
+    return float(u[3 * tip + axis].mean()), theory
+
+
+@pytest.mark.parametrize("rod_edge", [0.4, 1.0, 1.5])
+def test_rod_strip_stiffness_against_beam_theory(rod_edge: float) -> None:
+    """One-triangle-across rod strips: axial stiffness exact, in-plane bending not locked.
+
+    Plain constant-strain triangles make such a strip 5–32× too stiff in in-plane
+    bending (shear locking); the fibre split keeps it within 3–4.5× at any rod edge.
+    """
+    stretch, stretch_theory = _cantilever(rod_edge, "axial")
+    assert stretch == pytest.approx(stretch_theory, rel=0.03)
+    bend, bend_theory = _cantilever(rod_edge, "bend")
+    assert 2.5 < bend_theory / bend < 4.5
