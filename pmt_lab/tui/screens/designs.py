@@ -51,6 +51,17 @@ class DesignInfo:
     report: dict[str, Any] = field(default_factory=dict)
 
 
+def residual_bound(residual_rad: float) -> str:
+    """A solver residual as the power of ten above it ("< 1e-13 rad").
+
+    The residual's digits at 1e-14 are rounding noise that changes with the BLAS and the
+    machine; the decade is what a user reads from it.
+    """
+    if not np.isfinite(residual_rad) or residual_rad <= 0.0:
+        return f"{residual_rad:.1e} rad"
+    return f"< 1e{int(np.floor(np.log10(residual_rad))) + 1} rad"
+
+
 def read_design(db: Database, design: Design) -> DesignInfo:
     """The design's row and report (pattern size in mm, solver figures)."""
     report: dict[str, Any] = {}
@@ -197,7 +208,7 @@ class DesignsScreen(PmtScreen):
         if solver:
             lines.append(
                 f"solver {solver.get('iterations')} iterations, developability "
-                f"{float(solver.get('developability_residual_rad', 0.0)):.1e} rad"
+                + residual_bound(float(solver.get("developability_residual_rad", 0.0)))
             )
         params = info.report.get("parameters", {})
         if params:
