@@ -544,8 +544,25 @@ def gauss_weights(
     return np.asarray(GAUSS_CALIBRATION * d_v[faces])
 
 
+def corner_angles(x: FloatArray, faces: IntArray) -> FloatArray:
+    """Interior angle at every triangle corner, radians, shape (m, 3) (no derivatives)."""
+    theta = np.empty((len(faces), 3))
+    for k in range(3):
+        v, nxt, prv = faces[:, k], faces[:, (k + 1) % 3], faces[:, (k + 2) % 3]
+        a = x[nxt] - x[v]
+        b = x[prv] - x[v]
+        theta[:, k] = np.arctan2(
+            np.linalg.norm(np.cross(a, b), axis=1), np.einsum("ij,ij->i", a, b)
+        )
+    return theta
+
+
 def gauss_energy(
-    x: FloatArray, faces: IntArray, weights: FloatArray, hessian: bool = True
+    x: FloatArray,
+    faces: IntArray,
+    weights: FloatArray,
+    hessian: bool = True,
+    grad_needed: bool = True,
 ) -> tuple[float, FloatArray, FloatArray | None]:
     """Gaussian-curvature energy ``Σ_v c_K D_v (2π − Σ θ)`` over interior vertices.
 
@@ -559,23 +576,31 @@ def gauss_energy(
     faces : (m, 3) int
     weights : (m, 3) float
         From :func:`gauss_weights`, N·mm.
+    hessian, grad_needed
+        Whether to compute the Hessian blocks, and the gradient blocks (without them
+        only the angles are computed: the line search's energy evaluations).
 
     Returns
     -------
     energy
         N·mm (0 for any flat state).
     grad : (m, 9) float
-        Per-triangle gradient blocks, N.
+        Per-triangle gradient blocks, N (empty (0, 9) when not ``grad_needed``).
     hess : (m, 9, 9) float or None
         Per-triangle Hessians, N/mm.
     """
-    theta, g, h = corner_angle_derivatives(x, faces, hessian)
+    if grad_needed or hessian:
+        theta, g, h = corner_angle_derivatives(x, faces, hessian)
+    else:
+        theta, g, h = corner_angles(x, faces), np.zeros((0, 3, 9)), None
     # the angles of a flat interior vertex sum to 2π: Σ_c w (θ_flat − θ) with Σ θ_flat
     # per vertex = 2π, written as 2π Σ_v w_v − Σ_c w θ
     per_vertex = np.bincount(faces.reshape(-1), weights.reshape(-1)) / np.maximum(
         np.bincount(faces.reshape(-1)), 1
     )
     energy = float(2 * np.pi * per_vertex.sum() - np.sum(weights * theta))
+    if not grad_needed and not hessian:
+        return energy, np.zeros((0, 9)), None
     grad = -np.einsum("mc,mci->mi", weights, g)
     if h is None:
         return energy, grad, None

@@ -271,7 +271,7 @@ class FilmModel:
         """Total energy at positions ``x`` (n, 3), N·mm."""
         e1, _, _ = en.stretch_energy(x, self.mesh.faces, self.rest, hessian=False)
         e2, _, _ = en.bend_energy(x, self.hinge, self.stiffness, hessian=False, grad_needed=False)
-        e3, _, _ = en.gauss_energy(x, self.mesh.faces, self.gauss, hessian=False)
+        e3, _, _ = en.gauss_energy(x, self.mesh.faces, self.gauss, hessian=False, grad_needed=False)
         e4, _, _ = en.fibre_energy(x, self.mesh.faces[self.fibre_faces], self.fibre, False)
         return e1 + e2 + e3 + e4
 

@@ -268,6 +268,10 @@ def test_gauss_term_matches_finite_differences() -> None:
     # energy is the weighted angle defect: zero for any flat state
     flat = np.column_stack([mesh.vertices, np.zeros(n)])
     assert abs(en.gauss_energy(flat, mesh.faces, weights, hessian=False)[0]) < 1e-12
+    # the energy-only path (angles without derivatives) gives the same energy
+    e_only, g_none, _ = en.gauss_energy(x, mesh.faces, weights, hessian=False, grad_needed=False)
+    assert e_only == pytest.approx(en.gauss_energy(x, mesh.faces, weights)[0], rel=1e-12)
+    assert g_none.shape == (0, 9)
 
 
 def test_flat_film_bending_is_positive_semidefinite() -> None:
