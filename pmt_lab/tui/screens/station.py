@@ -43,6 +43,7 @@ class StationScreen(PmtScreen):
     def compose_body(self) -> ComposeResult:
         yield Static("", id="station-kind")
         yield DataTable(id="devices", cursor_type="row")
+        yield Static("", id="device-detail")
         yield Static(
             "c: identify and read the selected device · r: reconnect it · "
             "s: put every device in its safe state (lamp off, verified)",
@@ -51,6 +52,7 @@ class StationScreen(PmtScreen):
 
     def on_mount(self) -> None:
         super().on_mount()
+        self._rows: dict[str, tuple[str, ...]] = {}
         table = self.query_one("#devices", DataTable)
         table.add_columns("device", "kind", "state", "where", "identity / detail", "last reading")
         self.watch(self.app, "station_revision", self._redraw)
@@ -69,6 +71,7 @@ class StationScreen(PmtScreen):
         else:
             kind.update("[b]Real station:[/b] the devices below are instruments on the bench")
         table = self.query_one("#devices", DataTable)
+        selected = self._selected()
         table.clear()
         station = app.station
         for device in station.devices if station is not None else []:
@@ -77,15 +80,38 @@ class StationScreen(PmtScreen):
                 reading = reading or f"{app.model.masses[-1]:.4f} g"
             if device.name == "radiometer" and app.model.irradiance is not None:
                 reading = reading or f"{app.model.irradiance:.1f} mW/cm²"
-            table.add_row(
+            row = (
                 device.name,
                 "SIMULATED" if device.simulated else "real",
                 state,
                 device.url,
                 detail or device.detail,
                 reading,
-                key=device.name,
             )
+            self._rows[device.name] = row
+            table.add_row(*row, key=device.name)
+        if selected in self._rows:
+            # a redraw keeps the technician's place (clear() puts the cursor on row 0)
+            table.move_cursor(row=table.get_row_index(selected))
+        self._show_detail()
+
+    @on(DataTable.RowHighlighted, "#devices")
+    def _highlighted(self, _: DataTable.RowHighlighted) -> None:
+        self._show_detail()
+
+    def _show_detail(self) -> None:
+        """The highlighted device in full, wrapped: nothing is lost to a narrow terminal."""
+        name = self._selected()
+        row = self._rows.get(name) if name is not None else None
+        panel = self.query_one("#device-detail", Static)
+        if row is None:
+            panel.update("")
+            return
+        _, kind, state, where, detail, reading = row
+        panel.update(
+            f"[b]{name}[/b] · {kind} · {state} · {where}\n"
+            f"{detail or '—'}\nlast reading: {reading or '—'}"
+        )
 
     def _selected(self) -> str | None:
         table = self.query_one("#devices", DataTable)
