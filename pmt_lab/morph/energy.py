@@ -589,18 +589,16 @@ def gauss_energy(
     hess : (m, 9, 9) float or None
         Per-triangle Hessians, N/mm.
     """
-    if grad_needed or hessian:
-        theta, g, h = corner_angle_derivatives(x, faces, hessian)
-    else:
-        theta, g, h = corner_angles(x, faces), np.zeros((0, 3, 9)), None
     # the angles of a flat interior vertex sum to 2π: Σ_c w (θ_flat − θ) with Σ θ_flat
     # per vertex = 2π, written as 2π Σ_v w_v − Σ_c w θ
     per_vertex = np.bincount(faces.reshape(-1), weights.reshape(-1)) / np.maximum(
         np.bincount(faces.reshape(-1)), 1
     )
-    energy = float(2 * np.pi * per_vertex.sum() - np.sum(weights * theta))
-    if not grad_needed and not hessian:
-        return energy, np.zeros((0, 9)), None
+    constant = 2 * np.pi * per_vertex.sum()
+    if not (grad_needed or hessian):
+        return float(constant - np.sum(weights * corner_angles(x, faces))), np.zeros((0, 9)), None
+    theta, g, h = corner_angle_derivatives(x, faces, hessian)
+    energy = float(constant - np.sum(weights * theta))
     grad = -np.einsum("mc,mci->mi", weights, g)
     if h is None:
         return energy, grad, None

@@ -405,14 +405,10 @@ def _drop_boundary_slivers(mesh: FilmMesh) -> FilmMesh:
     faces, rod = mesh.faces, mesh.rod
     for _ in range(MAX_SPLIT_ROUNDS):
         quality = face_quality(mesh.vertices, faces)
-        edges = np.sort(np.stack([faces, np.roll(faces, -1, axis=1)], axis=2), axis=2)
-        n = len(mesh.vertices)
-        key = edges[..., 0] * n + edges[..., 1]  # (m, 3): edge k runs from corner k
-        _, inverse, count = np.unique(key, return_inverse=True, return_counts=True)
-        on_edge = count[inverse.reshape(-1, 3)] == 1
-        boundary_vertex = np.zeros(n, dtype=bool)
-        boundary_vertex[edges[on_edge].reshape(-1)] = True
-        # the corner opposite edge k is corner k + 2
+        on_edge = open_face_edges(faces)
+        boundary_vertex = np.zeros(len(mesh.vertices), dtype=bool)
+        boundary_vertex[faces[on_edge]] = True
+        boundary_vertex[np.roll(faces, -1, axis=1)[on_edge]] = True
         opposite = np.roll(faces, -2, axis=1)
         free_apex = on_edge & ~boundary_vertex[opposite]
         sliver = (quality < MIN_BOUNDARY_QUALITY) & free_apex.any(axis=1)
@@ -528,6 +524,18 @@ def polyline_rods(polylines: list[FloatArray], width: float, quad_segs: int = 2)
     region = shapely.buffer(lines, 0.5 * width, quad_segs=quad_segs)
     region = shapely.simplify(region, 0.02 * width, preserve_topology=True)
     return _as_polygonal(region, "rods")
+
+
+def open_face_edges(faces: IntArray) -> NDArray[np.bool_]:
+    """Which edges of each face no other face shares, shape (m, 3).
+
+    Edge ``k`` of a face runs from its corner ``k`` to corner ``k + 1``; the corner
+    opposite it is ``k + 2``. Applied to a subset of faces (e.g. the rod triangles) it
+    finds the subset's own boundary.
+    """
+    e = np.sort(np.stack([faces, np.roll(faces, -1, axis=1)], axis=2), axis=2).reshape(-1, 2)
+    _, inverse, count = np.unique(e, axis=0, return_inverse=True, return_counts=True)
+    return np.asarray(count[inverse.reshape(-1)] == 1).reshape(-1, 3)
 
 
 def boundary_edges(faces: IntArray) -> IntArray:

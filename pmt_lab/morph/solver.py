@@ -28,7 +28,14 @@ from scipy.sparse.linalg import SuperLU, splu
 
 from pmt_lab.errors import WorkFailedError
 from pmt_lab.morph import energy as en
-from pmt_lab.morph.mesh import FilmMesh, FloatArray, IntArray, boundary_edges, hinges
+from pmt_lab.morph.mesh import (
+    FilmMesh,
+    FloatArray,
+    IntArray,
+    boundary_edges,
+    hinges,
+    open_face_edges,
+)
 
 logger = logging.getLogger(__name__)
 
@@ -195,22 +202,15 @@ def rod_fibres(mesh: FilmMesh) -> tuple[IntArray, FloatArray]:
     direction : (f, 2) float
         Unit fibre direction, flat frame.
     """
-    faces = mesh.faces
-    m = len(faces)
-    local = np.stack([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]], axis=1)
-    key = np.sort(local, axis=2).reshape(-1, 2)
-    _, inverse = np.unique(key, axis=0, return_inverse=True)
-    owner = np.repeat(np.arange(m), 3)
-    rod_count = np.bincount(inverse.reshape(-1), mesh.rod[owner].astype(np.int64))
+    rod_faces = np.flatnonzero(mesh.rod)
+    faces = mesh.faces[rod_faces]
     # an edge of a rod triangle on the rod's boundary: no second rod triangle shares it
-    on_boundary = (rod_count[inverse.reshape(-1)] == 1) & mesh.rod[owner]
-    on_boundary = on_boundary.reshape(m, 3)
-    vec = mesh.vertices[local[:, :, 1]] - mesh.vertices[local[:, :, 0]]
+    on_boundary = open_face_edges(faces)
+    vec = mesh.vertices[np.roll(faces, -1, axis=1)] - mesh.vertices[faces]  # (r, 3, 2)
     length = np.where(on_boundary, np.linalg.norm(vec, axis=2), -1.0)
     fibre = np.flatnonzero(on_boundary.any(axis=1))
-    pick = np.argmax(length[fibre], axis=1)
-    d = vec[fibre, pick]
-    return fibre, d / np.linalg.norm(d, axis=1)[:, None]
+    d = vec[fibre, np.argmax(length[fibre], axis=1)]
+    return rod_faces[fibre], d / np.linalg.norm(d, axis=1)[:, None]
 
 
 class FilmModel:
@@ -229,6 +229,7 @@ class FilmModel:
         self.materials = m = materials or FilmMaterials()
         self.hinge, self.hinge_faces = hinges(mesh.faces)
         self.fibre_faces, self.fibre_direction = rod_fibres(mesh)
+        self.fibre_triangles = mesh.faces[self.fibre_faces]
         self.modulus = np.where(mesh.rod, m.rod_modulus, m.membrane_modulus)
         # fibre triangles carry the rod modulus along the rod, a fraction across it
         self.modulus[self.fibre_faces] *= ROD_TRANSVERSE_FRACTION
@@ -260,7 +261,7 @@ class FilmModel:
         f = self.fibre_faces
         self.fibre = en.fibre_rest(
             self.mesh.vertices,
-            self.mesh.faces[f],
+            self.fibre_triangles,
             self.fibre_direction,
             ratio[f],
             thickness[f],
@@ -272,7 +273,7 @@ class FilmModel:
         e1, _, _ = en.stretch_energy(x, self.mesh.faces, self.rest, hessian=False)
         e2, _, _ = en.bend_energy(x, self.hinge, self.stiffness, hessian=False, grad_needed=False)
         e3, _, _ = en.gauss_energy(x, self.mesh.faces, self.gauss, hessian=False, grad_needed=False)
-        e4, _, _ = en.fibre_energy(x, self.mesh.faces[self.fibre_faces], self.fibre, False)
+        e4, _, _ = en.fibre_energy(x, self.fibre_triangles, self.fibre, False)
         return e1 + e2 + e3 + e4
 
     def element_derivatives(
@@ -283,7 +284,7 @@ class FilmModel:
         e1, g1, h1 = en.stretch_energy(x, self.mesh.faces, self.rest, hessian=hessian)
         e2, g2, h2 = en.bend_energy(x, self.hinge, self.stiffness, hessian=hessian)
         e3, g3, h3 = en.gauss_energy(x, self.mesh.faces, self.gauss, hessian=hessian)
-        e4, g4, h4 = en.fibre_energy(x, self.mesh.faces[self.fibre_faces], self.fibre, hessian)
+        e4, g4, h4 = en.fibre_energy(x, self.fibre_triangles, self.fibre, hessian)
         g1 += g3
         g1[self.fibre_faces] += g4
         if not hessian:
