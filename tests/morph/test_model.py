@@ -15,12 +15,13 @@ from shapely.geometry import Point, box
 from pmt_lab.morph import energy as en
 from pmt_lab.morph.mesh import (
     FilmMesh,
+    FloatArray,
     bitmap_regions,
     boundary_edges,
     conforming_mesh,
     hinges,
 )
-from pmt_lab.morph.solver import FilmModel, SolverOptions, newton, solve
+from pmt_lab.morph.solver import FilmModel, SolveReport, SolverOptions, newton, solve
 
 Fun = Callable[[Any], tuple[Any, Any]]
 
@@ -80,12 +81,23 @@ def test_rod_strip_in_shrinking_membrane_buckles() -> None:
     assert rep.max_rod_strain < 0.01
 
 
-def test_converged_shape_does_not_move() -> None:
+@pytest.fixture(scope="module")
+def solved_strip() -> tuple[FilmModel, FloatArray, SolveReport]:
+    """A 16 × 8 mm film with a lengthwise rod, shrunk and solved (seeded): model, shape,
+    report."""
     w, length = 8.0, 16.0
     mesh = conforming_mesh(box(0, 0, length, w), box(0, w / 2 - 0.2, length, w / 2 + 0.2), 1.5)
     model = FilmModel(mesh)
     rng = np.random.default_rng(2)
     x, rep = solve(model, seed_z=0.05 * rng.standard_normal(len(mesh.vertices)))
+    return model, x, rep
+
+
+def test_converged_shape_does_not_move(
+    solved_strip: tuple[FilmModel, FloatArray, SolveReport],
+) -> None:
+    model, x, rep = solved_strip
+    mesh = model.mesh
     assert rep.converged
     x2, its, residual, last, _ = newton(model, x, 20, 0.0, 0.0)
     # 20 more Newton steps move no vertex by more than 0.1 µm
@@ -383,12 +395,10 @@ def test_gauge_holds_exactly_the_rigid_motions() -> None:
     assert np.linalg.matrix_rank(restricted, tol=1e-8) == 6
 
 
-def test_newton_converges_quadratically_at_the_end() -> None:
-    w, length = 8.0, 16.0
-    mesh = conforming_mesh(box(0, 0, length, w), box(0, w / 2 - 0.2, length, w / 2 + 0.2), 1.5)
-    model = FilmModel(mesh)
-    rng = np.random.default_rng(2)
-    x, rep = solve(model, seed_z=0.05 * rng.standard_normal(len(mesh.vertices)))
+def test_newton_converges_quadratically_at_the_end(
+    solved_strip: tuple[FilmModel, FloatArray, SolveReport],
+) -> None:
+    model, x, rep = solved_strip
     assert rep.converged and rep.residual < 1e-4 and rep.last_step < 1e-5
     # pure Newton from there: two more steps take the residual to rounding level
     _, its, residual, _, _ = newton(model, x, 2, 0.0, 0.0)
