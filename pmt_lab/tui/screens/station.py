@@ -52,7 +52,6 @@ class StationScreen(PmtScreen):
 
     def on_mount(self) -> None:
         super().on_mount()
-        self._rows: dict[str, tuple[str, ...]] = {}
         table = self.query_one("#devices", DataTable)
         table.add_columns("device", "kind", "state", "where", "identity / detail", "last reading")
         self.watch(self.app, "station_revision", self._redraw)
@@ -80,17 +79,16 @@ class StationScreen(PmtScreen):
                 reading = reading or f"{app.model.masses[-1]:.4f} g"
             if device.name == "radiometer" and app.model.irradiance is not None:
                 reading = reading or f"{app.model.irradiance:.1f} mW/cm²"
-            row = (
+            table.add_row(
                 device.name,
                 "SIMULATED" if device.simulated else "real",
                 state,
                 device.url,
                 detail or device.detail,
                 reading,
+                key=device.name,
             )
-            self._rows[device.name] = row
-            table.add_row(*row, key=device.name)
-        if selected in self._rows:
+        if selected is not None and selected in table.rows:
             # a redraw keeps the technician's place (clear() puts the cursor on row 0)
             table.move_cursor(row=table.get_row_index(selected))
         self._show_detail()
@@ -102,12 +100,12 @@ class StationScreen(PmtScreen):
     def _show_detail(self) -> None:
         """The highlighted device in full, wrapped: nothing is lost to a narrow terminal."""
         name = self._selected()
-        row = self._rows.get(name) if name is not None else None
         panel = self.query_one("#device-detail", Static)
-        if row is None:
+        if name is None:
             panel.update("")
             return
-        _, kind, state, where, detail, reading = row
+        table = self.query_one("#devices", DataTable)
+        _, kind, state, where, detail, reading = table.get_row(name)
         panel.update(
             f"[b]{name}[/b] · {kind} · {state} · {where}\n"
             f"{detail or '—'}\nlast reading: {reading or '—'}"
