@@ -49,6 +49,8 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from pmt_lab.morph import kernels as kn
+
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.int64]
 
@@ -221,36 +223,21 @@ def _outer(p: FloatArray, q: FloatArray) -> FloatArray:
     return np.asarray(p[:, :, None] * q[:, None, :])
 
 
-def _skew(v: FloatArray) -> FloatArray:
-    z = np.zeros(len(v))
-    return np.stack(
-        [
-            np.stack([z, -v[:, 2], v[:, 1]], axis=1),
-            np.stack([v[:, 2], z, -v[:, 0]], axis=1),
-            np.stack([-v[:, 1], v[:, 0], z], axis=1),
-        ],
-        axis=1,
-    )
-
-
-#: (u, a, b) = T x for x = (x_i, x_j, x_k, x_l)
-_T = np.block([[-_I3, _I3, _Z3, _Z3], [-_I3, _Z3, _I3, _Z3], [-_I3, _Z3, _Z3, _I3]])
+def _mode(hessian: bool, grad_needed: bool = True) -> int:
+    if hessian:
+        return kn.HESSIAN
+    return kn.GRADIENT if grad_needed else kn.ENERGY
 
 
 def dihedral(x: FloatArray, hinge: IntArray) -> FloatArray:
     """Signed bend angle of each hinge, radians (0 flat), shape (e,)."""
-    u = x[hinge[:, 1]] - x[hinge[:, 0]]
-    a = x[hinge[:, 2]] - x[hinge[:, 0]]
-    b = x[hinge[:, 3]] - x[hinge[:, 0]]
-    big_x = np.einsum("ij,ij->i", np.cross(u, a), np.cross(b, u))
-    big_y = -np.linalg.norm(u, axis=1) * np.einsum("ij,ij->i", u, np.cross(a, b))
-    return np.asarray(np.arctan2(big_y, big_x))
+    return kn.hinge_angles(x, hinge, kn.ENERGY)[0]
 
 
 def dihedral_derivatives(
     x: FloatArray, hinge: IntArray, hessian: bool = True
 ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
-    """Bend angle with its gradient and Hessian.
+    """Bend angle with its gradient and Hessian (compiled: :mod:`.kernels`).
 
     Returns
     -------
@@ -261,71 +248,8 @@ def dihedral_derivatives(
     hess : (e, 12, 12) float or None
         Exact second derivatives, 1/mm².
     """
-    u = x[hinge[:, 1]] - x[hinge[:, 0]]
-    a = x[hinge[:, 2]] - x[hinge[:, 0]]
-    b = x[hinge[:, 3]] - x[hinge[:, 0]]
-    ua = np.einsum("ij,ij->i", u, a)
-    ub = np.einsum("ij,ij->i", u, b)
-    ab = np.einsum("ij,ij->i", a, b)
-    uu = np.einsum("ij,ij->i", u, u)
-    big_x = ub * ua - uu * ab
-    axb = np.cross(a, b)
-    det = np.einsum("ij,ij->i", u, axb)
-    n = np.sqrt(uu)
-    big_y = -n * det
-    theta = np.arctan2(big_y, big_x)
-    # gradients in (u, a, b)
-    gx = np.concatenate(
-        [
-            b * ua[:, None] + a * ub[:, None] - 2 * u * ab[:, None],
-            u * ub[:, None] - b * uu[:, None],
-            u * ua[:, None] - a * uu[:, None],
-        ],
-        axis=1,
-    )
-    gdet = np.concatenate([axb, np.cross(b, u), np.cross(u, a)], axis=1)
-    gn = np.concatenate([u / n[:, None], np.zeros_like(u), np.zeros_like(u)], axis=1)
-    gy = -(det[:, None] * gn + n[:, None] * gdet)
-    rho = big_x**2 + big_y**2
-    g_theta = (big_x[:, None] * gy - big_y[:, None] * gx) / rho[:, None]
-    grad = g_theta @ _T
-    if not hessian:
-        return theta, grad, None
-    e = len(hinge)
-    eye = np.broadcast_to(np.eye(3), (e, 3, 3))
-    hx = np.zeros((e, 9, 9))
-    huu = _outer(b, a) + _outer(a, b) - 2 * ab[:, None, None] * eye
-    hua = _outer(b, u) + ub[:, None, None] * eye - 2 * _outer(u, b)
-    hub = ua[:, None, None] * eye + _outer(a, u) - 2 * _outer(u, a)
-    hab = _outer(u, u) - uu[:, None, None] * eye
-    hx[:, 0:3, 0:3] = huu
-    hx[:, 0:3, 3:6] = hua
-    hx[:, 3:6, 0:3] = np.transpose(hua, (0, 2, 1))
-    hx[:, 0:3, 6:9] = hub
-    hx[:, 6:9, 0:3] = np.transpose(hub, (0, 2, 1))
-    hx[:, 3:6, 6:9] = hab
-    hx[:, 6:9, 3:6] = np.transpose(hab, (0, 2, 1))
-    hd = np.zeros((e, 9, 9))
-    sa, sb, su = _skew(a), _skew(b), _skew(u)
-    hd[:, 0:3, 3:6] = -sb  # d(a x b)/da
-    hd[:, 0:3, 6:9] = sa  # d(a x b)/db
-    hd[:, 3:6, 6:9] = -su  # d(b x u)/db
-    hd[:, 3:6, 0:3] = np.transpose(-sb, (0, 2, 1))
-    hd[:, 6:9, 0:3] = np.transpose(sa, (0, 2, 1))
-    hd[:, 6:9, 3:6] = np.transpose(-su, (0, 2, 1))
-    hn = np.zeros((e, 9, 9))
-    uhat = u / n[:, None]
-    hn[:, 0:3, 0:3] = (eye - _outer(uhat, uhat)) / n[:, None, None]
-    hy = -(det[:, None, None] * hn + _outer(gn, gdet) + _outer(gdet, gn) + n[:, None, None] * hd)
-    num = big_x[:, None] * gy - big_y[:, None] * gx
-    h_theta = (
-        big_x[:, None, None] * hy - big_y[:, None, None] * hx + _outer(gx, gy) - _outer(gy, gx)
-    ) / rho[:, None, None] - _outer(num, 2 * big_x[:, None] * gx + 2 * big_y[:, None] * gy) / (
-        rho**2
-    )[:, None, None]
-    h_theta = 0.5 * (h_theta + np.transpose(h_theta, (0, 2, 1)))
-    hess = _T.T @ h_theta @ _T
-    return theta, grad, hess
+    theta, grad, hess = kn.hinge_angles(x, hinge, _mode(hessian))
+    return theta, grad, hess if hessian else None
 
 
 def hinge_stiffness(
@@ -358,18 +282,10 @@ def bend_energy(
     hessian: bool = True,
     grad_needed: bool = True,
 ) -> tuple[float, FloatArray, FloatArray | None]:
-    """Hinge bending energy ``Σ k θ²`` with per-hinge gradient (e, 12) and Hessian."""
-    if not hessian:
-        theta = dihedral(x, hinge)
-        if grad_needed is False:
-            return float(np.sum(stiffness * theta**2)), np.zeros((0, 12)), None
-    theta, g, h = dihedral_derivatives(x, hinge, hessian)
-    energy = float(np.sum(stiffness * theta**2))
-    grad = (2.0 * stiffness * theta)[:, None] * g
-    if h is None:
-        return energy, grad, None
-    hess = 2.0 * stiffness[:, None, None] * (_outer(g, g) + theta[:, None, None] * h)
-    return energy, grad, hess
+    """Hinge bending energy ``Σ k θ²`` with per-hinge gradient (e, 12) and Hessian
+    (e, 12, 12) (the gradient is empty when neither it nor the Hessian is asked for)."""
+    energy, grad, hess = kn.bend(x, hinge, stiffness, _mode(hessian, grad_needed))
+    return energy, grad, hess if hessian else None
 
 
 # --- assembly ---------------------------------------------------------------------------
@@ -415,13 +331,16 @@ class Assembler:
             np.add.at(out, dof.reshape(-1), g.reshape(-1))
         return out
 
+    def hessian_data(self, blocks: list[FloatArray]) -> FloatArray:
+        """Data (nnz,) of the global Hessian in the CSR order of ``indptr``/``cols``."""
+        weights = np.concatenate([b.reshape(-1) for b in blocks])
+        return np.bincount(self.inverse, weights=weights, minlength=self.nnz).astype(
+            np.float64, copy=False
+        )
+
     def hessian(self, blocks: list[FloatArray]) -> sp.csr_matrix:
         """Global sparse Hessian (3n, 3n) from per-element blocks."""
-        data = np.bincount(
-            self.inverse,
-            weights=np.concatenate([b.reshape(-1) for b in blocks]),
-            minlength=self.nnz,
-        )
+        data = self.hessian_data(blocks)
         return sp.csr_matrix((data, self.cols, self.indptr), shape=(self.n, self.n))
 
 
@@ -434,26 +353,12 @@ class Assembler:
 #: angle defects (Gauss–Bonnet: ``∫K dA`` over a vertex's cell is its defect).
 GAUSS_CALIBRATION = POISSON + BENDING_CALIBRATION * 2.4
 
-#: Levi-Civita symbol, (3, 3, 3).
-_EPS = np.zeros((3, 3, 3))
-for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
-    _EPS[_i, _j, _k] = 1.0
-    _EPS[_i, _k, _j] = -1.0
-#: (a, b) = C x for a corner's (x_v, x_next, x_prev): a = x_next − x_v, b = x_prev − x_v
-_C = np.block([[-_I3, _I3, _Z3], [-_I3, _Z3, _I3]])
-#: second derivative of a·b in (a, b)
-_D2DOT = np.block([[_Z3, _I3], [_I3, _Z3]])
-#: for corner k, its local vertex i is the triangle's vertex (k + i) % 3: the 9 dof
-#: indices of the triangle block in the corner's order
-_CORNER_DOF = np.array(
-    [[3 * ((k + i) % 3) + c for i in range(3) for c in range(3)] for k in range(3)]
-)
-
 
 def corner_angle_derivatives(
     x: FloatArray, faces: IntArray, hessian: bool = True
 ) -> tuple[FloatArray, FloatArray, FloatArray | None]:
-    """Interior angles of every triangle corner with gradients and Hessians.
+    """Interior angles of every triangle corner with gradients and Hessians (compiled:
+    :mod:`.kernels`).
 
     ``θ = atan2(|a × b|, a · b)`` with ``a, b`` the two edges leaving the corner.
 
@@ -472,46 +377,8 @@ def corner_angle_derivatives(
     hess : (m, 3, 9, 9) float or None
         Exact second derivatives in the triangle's vertex order, 1/mm².
     """
-    m = len(faces)
-    theta = np.empty((m, 3))
-    grad = np.zeros((m, 3, 9))
-    hess = np.zeros((m, 3, 9, 9)) if hessian else None
-    for k in range(3):
-        v, nxt, prv = faces[:, k], faces[:, (k + 1) % 3], faces[:, (k + 2) % 3]
-        a = x[nxt] - x[v]
-        b = x[prv] - x[v]
-        n = np.cross(a, b)
-        s = np.linalg.norm(n, axis=1)
-        c = np.einsum("ij,ij->i", a, b)
-        theta[:, k] = np.arctan2(s, c)
-        safe = np.maximum(s, 1e-300)
-        # d|n|/d(a, b) = ((b × n), (n × a)) / |n|
-        gs = np.concatenate([np.cross(b, n), np.cross(n, a)], axis=1) / safe[:, None]
-        gc = np.concatenate([b, a], axis=1)
-        rho = s**2 + c**2
-        num = c[:, None] * gs - s[:, None] * gc
-        g_ab = num / rho[:, None]
-        idx = _CORNER_DOF[k]
-        grad[:, k, idx] = g_ab @ _C
-        if hess is None:
-            continue
-        # dn/d(a, b) = [−[b]×, [a]×] and d²n_i/da_j db_k = ε_ijk
-        jn = np.concatenate([-_skew(b), _skew(a)], axis=2)
-        cross_term = np.einsum("ei,ijk->ejk", n, _EPS)
-        d2n = np.zeros((m, 6, 6))
-        d2n[:, 0:3, 3:6] = cross_term
-        d2n[:, 3:6, 0:3] = np.transpose(cross_term, (0, 2, 1))
-        hs = (np.transpose(jn, (0, 2, 1)) @ jn + d2n) / safe[:, None, None] - _outer(gs, gs) / safe[
-            :, None, None
-        ]
-        h_ab = (
-            c[:, None, None] * hs - s[:, None, None] * _D2DOT + _outer(gc, gs) - _outer(gs, gc)
-        ) / rho[:, None, None] - _outer(num, 2 * s[:, None] * gs + 2 * c[:, None] * gc) / (rho**2)[
-            :, None, None
-        ]
-        h_ab = 0.5 * (h_ab + np.transpose(h_ab, (0, 2, 1)))
-        hess[:, k][:, idx[:, None], idx[None, :]] = _C.T @ h_ab @ _C
-    return theta, grad, hess
+    theta, grad, hess = kn.corner_angles(x, faces, _mode(hessian))
+    return theta, grad, hess if hessian else None
 
 
 def gauss_weights(
@@ -546,15 +413,7 @@ def gauss_weights(
 
 def corner_angles(x: FloatArray, faces: IntArray) -> FloatArray:
     """Interior angle at every triangle corner, radians, shape (m, 3) (no derivatives)."""
-    theta = np.empty((len(faces), 3))
-    for k in range(3):
-        v, nxt, prv = faces[:, k], faces[:, (k + 1) % 3], faces[:, (k + 2) % 3]
-        a = x[nxt] - x[v]
-        b = x[prv] - x[v]
-        theta[:, k] = np.arctan2(
-            np.linalg.norm(np.cross(a, b), axis=1), np.einsum("ij,ij->i", a, b)
-        )
-    return theta
+    return kn.corner_angles(x, faces, kn.ENERGY)[0]
 
 
 def gauss_energy(
@@ -595,14 +454,8 @@ def gauss_energy(
         np.bincount(faces.reshape(-1)), 1
     )
     constant = 2 * np.pi * per_vertex.sum()
-    if not (grad_needed or hessian):
-        return float(constant - np.sum(weights * corner_angles(x, faces))), np.zeros((0, 9)), None
-    theta, g, h = corner_angle_derivatives(x, faces, hessian)
-    energy = float(constant - np.sum(weights * theta))
-    grad = -np.einsum("mc,mci->mi", weights, g)
-    if h is None:
-        return energy, grad, None
-    return energy, grad, -np.einsum("mc,mcij->mij", weights, h)
+    energy, grad, hess = kn.gauss(x, faces, weights, _mode(hessian, grad_needed))
+    return constant + energy, grad, hess if hessian else None
 
 
 # --- rod fibres -------------------------------------------------------------------------

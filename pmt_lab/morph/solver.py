@@ -24,10 +24,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
-from scipy.sparse.linalg import SuperLU, splu
 
 from pmt_lab.errors import WorkFailedError
 from pmt_lab.morph import energy as en
+from pmt_lab.morph.linear import SymmetricSystem
 from pmt_lab.morph.mesh import (
     FilmMesh,
     FloatArray,
@@ -323,39 +323,6 @@ MIN_SHIFT = 1e-10
 MAX_SHIFTS = 30
 
 
-class _Factor:
-    """Sparse symmetric factorisation with an inertia test.
-
-    SuperLU in symmetric mode with diagonal pivots is an LDLᵀ of the permuted matrix:
-    by Sylvester's law of inertia the matrix is positive definite exactly when every
-    pivot is positive (rows and columns permuted alike).
-    """
-
-    def __init__(self, matrix: sp.csr_matrix) -> None:
-        self.lu: SuperLU | None = None
-        try:
-            lu = splu(
-                matrix.tocsc(),
-                permc_spec="MMD_AT_PLUS_A",
-                diag_pivot_thresh=0.0,
-                options={"SymmetricMode": True},
-            )
-        except RuntimeError:  # exactly singular
-            return
-        if np.array_equal(lu.perm_r, lu.perm_c) and bool(np.all(lu.U.diagonal() > 0)):
-            self.lu = lu
-
-    @property
-    def positive_definite(self) -> bool:
-        """All pivots positive."""
-        return self.lu is not None
-
-    def solve(self, rhs: FloatArray) -> FloatArray:
-        """``A⁻¹ rhs``."""
-        assert self.lu is not None
-        return np.asarray(self.lu.solve(rhs))
-
-
 def gauge_dofs(x: FloatArray) -> IntArray:
     """Six coordinates that fix the film's rigid motion, shape (6,).
 
@@ -376,32 +343,6 @@ def gauge_dofs(x: FloatArray) -> IntArray:
     axis_b = int(np.argmax(np.abs(u)))
     held_b = [3 * b + k for k in range(3) if k != axis_b]
     return np.array([3 * a, 3 * a + 1, 3 * a + 2, *held_b, 3 * c + int(np.argmax(np.abs(normal)))])
-
-
-class _Gauge:
-    """Hold six coordinates in the assembled system (rows and columns → identity)."""
-
-    def __init__(self, assembler: en.Assembler, dofs: IntArray) -> None:
-        self.dofs = dofs
-        held = np.zeros(assembler.n, dtype=bool)
-        held[dofs] = True
-        self.off = held[assembler.rows] | held[assembler.cols]
-        self.diag = self.off & (assembler.rows == assembler.cols)
-
-    def system(self, matrix: sp.csr_matrix) -> sp.csr_matrix:
-        """The matrix with the held rows and columns replaced by the unit matrix's
-        (scaled to the mean diagonal, so pivots stay in range)."""
-        data = matrix.data.copy()
-        scale = float(np.mean(np.abs(matrix.diagonal()))) or 1.0
-        data[self.off] = 0.0
-        data[self.diag] = scale
-        return sp.csr_matrix((data, matrix.indices, matrix.indptr), shape=matrix.shape)
-
-    def free(self, grad: FloatArray) -> FloatArray:
-        """The gradient with the held entries zeroed."""
-        out = grad.copy()
-        out[self.dofs] = 0.0
-        return out
 
 
 @dataclass
@@ -481,9 +422,11 @@ def newton(
     """
     n = len(x)
     count = stats if stats is not None else NewtonStats()
-    gauge = _Gauge(model.assembler, gauge_dofs(x))
+    held = gauge_dofs(x)
+    asm = model.assembler
+    system = SymmetricSystem(asm.indptr, asm.cols, held)
     energy, grads, blocks = model.element_derivatives(x)
-    grad = model.assembler.gradient(grads)
+    grad = asm.gradient(grads)
     residual = float(np.abs(grad).max())
     last = np.inf
     its = 0
@@ -492,12 +435,12 @@ def newton(
     for _ in range(max_iterations):
         if residual < gtol and last < xtol:
             return x, its, residual, last, True
-        rhs = -gauge.free(grad)
-        hess = gauge.system(model.assembler.hessian(blocks))
-        scale = sp.diags(np.abs(hess.diagonal()))
+        rhs = -grad
+        rhs[held] = 0.0
+        hess = system.gauged(asm.hessian_data(blocks))
         # try a smaller shift than last time (pure Newton once it is tiny)
         shift = shift / relax if shift > relax * MIN_SHIFT else 0.0
-        factor = _Factor(hess if shift == 0.0 else hess + shift * scale)
+        factor = system.factor(hess, shift)
         count.factorisations += 1
         relax = 100.0
         for _attempt in range(MAX_SHIFTS):
@@ -505,7 +448,7 @@ def newton(
                 break
             # indefinite: the Newton model has no minimum (it would step to a saddle)
             shift = max(10.0 * shift, MIN_SHIFT)
-            factor = _Factor(hess + shift * scale)
+            factor = system.factor(hess, shift)
             count.factorisations += 1
             relax = 10.0
         if not factor.positive_definite:
