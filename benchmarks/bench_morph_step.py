@@ -4,9 +4,9 @@ On the 2-ring dome (perimeter none) at the accuracy table's mesh (membrane edge 
 rod edge 0.84 mm), at its dried equilibrium (solved first; that solve's time and Newton
 steps are printed too): the element derivatives with Hessians (stretching, hinges,
 angle defects, rod fibres), the energy alone (one line-search trial), the Hessian
-assembly, the first factorisation (which finds the ordering) and later ones (which
-reuse it), and one solve. Medians of ``PMT_BENCH_STEP_REPEATS`` (default 15) calls,
-milliseconds.
+assembly, setting up the Newton system (the fill-reducing ordering, once per
+continuation increment), a factorisation and a solve. Medians of
+``PMT_BENCH_STEP_REPEATS`` (default 15) calls, milliseconds.
 """
 
 from __future__ import annotations
@@ -57,11 +57,11 @@ def main() -> list[Row]:
     x = result.vertices
     asm = model.assembler
     _, _, blocks = model.element_derivatives(x)
-    system = SymmetricSystem(asm.indptr, asm.cols, gauge_dofs(x))
-    data = system.gauged(asm.hessian_data(blocks))
     start = time.perf_counter()
+    system = SymmetricSystem(asm.indptr, asm.cols, gauge_dofs(x))
+    setup = 1000.0 * (time.perf_counter() - start)
+    data = system.gauged(asm.hessian_data(blocks))
     factor = system.factor(data)
-    first_factor = 1000.0 * (time.perf_counter() - start)
     rhs = np.random.default_rng(0).normal(size=asm.n)
     solve_ms = _median_ms(lambda: factor.solve(rhs), repeats) if factor.positive_definite else -1
     return [
@@ -78,8 +78,8 @@ def main() -> list[Row]:
         ),
         ("energy only (one line-search trial)", _median_ms(lambda: model.energy(x), repeats), "ms"),
         ("Hessian assembly", _median_ms(lambda: asm.hessian_data(blocks), repeats), "ms"),
-        ("first factorisation (finds the ordering)", first_factor, "ms"),
-        ("factorisation (ordering reused)", _median_ms(lambda: system.factor(data), repeats), "ms"),
+        ("Newton system set-up (ordering)", setup, "ms"),
+        ("factorisation", _median_ms(lambda: system.factor(data), repeats), "ms"),
         ("Hessian positive definite at equilibrium", float(factor.positive_definite), ""),
         ("solve", solve_ms, "ms"),
     ]

@@ -118,6 +118,8 @@ class MorphReport:
         Largest vertex move of ``SolverOptions.check_steps`` further Newton steps from
         the converged shape, mm (None: not checked); ``extra["check_seconds"]`` holds
         that check's (wall, CPU) seconds, which ``seconds`` includes.
+    linear_solver
+        Factorisation the Newton steps used: ``cholmod`` or ``superlu``.
     """
 
     energy: float
@@ -142,6 +144,7 @@ class MorphReport:
     mean_deviation_pct: float | None = None
     max_deviation_pct: float | None = None
     check_move_mm: float | None = None
+    linear_solver: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
@@ -252,6 +255,7 @@ def _report(
         thickness_mm=materials.thickness,
         unrecovered_segments=mesh.unrecovered,
         check_move_mm=solved.check_move,
+        linear_solver=solved.linear_solver,
         extra={"check_seconds": list(solved.check_seconds)}
         if solved.check_move is not None
         else {},

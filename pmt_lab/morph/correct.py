@@ -47,10 +47,13 @@ class CorrectionResult:
     Attributes
     ----------
     design
-        The design with the lowest predicted mean deviation (possibly the original).
+        The design with the lowest predicted mean deviation among those whose forward
+        model converged (the original if none did).
     history
         Per iteration (0 = the uncorrected design): ``iteration``,
-        ``mean_deviation_pct``, ``max_deviation_pct``, ``star_flips``, ``seconds``.
+        ``mean_deviation_pct``, ``max_deviation_pct``, ``star_flips``, ``converged``,
+        ``seconds``. A forward model that does not converge ends the loop (its shape is
+        no prediction, so neither a candidate nor a basis for the next correction).
     best_iteration
         Index into ``history`` of the returned design.
     """
@@ -194,6 +197,14 @@ def correct(
                     "seconds": rep.seconds,
                 }
             )
+            if not rep.converged:
+                # no equilibrium, no prediction: neither a candidate nor a basis to correct from
+                say(
+                    f"correction {it}: the forward model did not converge (mean {mean:.2f} % "
+                    "not used); the loop stops here"
+                )
+                logger.warning("correction %d: forward model not converged, loop stopped", it)
+                break
             say(f"correction {it}: mean {mean:.2f} %, max {mx:.2f} %, {rep.star_flips} flips")
             if mean < best_mean:
                 best_mean, out.design, out.best_iteration = mean, current, it

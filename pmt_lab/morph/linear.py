@@ -3,18 +3,31 @@ linear.py
 ---------
 
 The Newton systems of the morph solver: one fixed sparse symmetric pattern (the
-assembler's), six held coordinates, a diagonal shift, and a factorisation with an
-inertia test.
+assembler's), six held coordinates, a diagonal shift, and a factorisation that says
+whether the matrix is positive definite.
 
-Every Hessian of a film has the same sparsity pattern, so the fill-reducing ordering
-(multiple minimum degree on ``A + Aᵀ``) is found once, at the first factorisation, and
-every later matrix is permuted by a precomputed index map and factorised in that order:
-the same elimination without recomputing the ordering and the CSR → CSC conversion.
+Two factorisations, the same answers to rounding:
+
+* ``cholmod`` — CHOLMOD's supernodal Cholesky through cvxopt (the optional ``fast``
+  extra; GPL-3 licensed, so it is not a required dependency). The symbolic analysis
+  (CHOLMOD's own fill-reducing ordering) is done once per system; each matrix is a
+  numeric refactorisation, which stops at the first non-positive pivot. On the
+  accuracy table's meshes (~10⁴ unknowns) 19–20 ms against SuperLU's 75–110 ms.
+* ``superlu`` — SciPy's SuperLU in symmetric mode with diagonal pivots, an LDLᵀ of the
+  permuted matrix: positive definite exactly when every pivot is (Sylvester). The
+  ordering is multiple minimum degree on the *vertex* graph (3 × 3 blocks), expanded to
+  each vertex's three coordinates and found once per system: the fill of the scalar
+  ordering, but a vertex's coordinates stay together in the supernodes (10.9 k
+  unknowns: 110 → 78 ms).
+
+``auto`` takes CHOLMOD when cvxopt is installed.
 """
 
 from __future__ import annotations
 
 import logging
+from collections.abc import Callable
+from typing import Any, Protocol
 
 import numpy as np
 import scipy.sparse as sp
@@ -26,32 +39,56 @@ IntArray = NDArray[np.int64]
 
 logger = logging.getLogger(__name__)
 
+#: Factorisation choices (:class:`SymmetricSystem`).
+BACKENDS = ("auto", "cholmod", "superlu")
 
-class Factor:
-    """A factorisation of ``P A Pᵀ`` (``P`` the system's ordering), or of nothing.
 
-    SuperLU in symmetric mode with diagonal pivots is an LDLᵀ of the permuted matrix:
-    by Sylvester's law of inertia the matrix is positive definite exactly when every
-    pivot is positive (rows and columns permuted alike).
-    """
+class Factor(Protocol):
+    """A factorisation of a Newton matrix."""
 
-    def __init__(self, lu: SuperLU | None, order: IntArray | None) -> None:
+    @property
+    def positive_definite(self) -> bool:
+        """Whether the matrix is positive definite (else nothing can be solved)."""
+
+    def solve(self, rhs: FloatArray) -> FloatArray:
+        """``A⁻¹ rhs`` for ``rhs`` of shape (n,)."""
+
+
+class _LUFactor:
+    """SuperLU's factors of ``P A Pᵀ`` (``P`` the system's ordering), or none."""
+
+    def __init__(self, lu: SuperLU | None, order: IntArray) -> None:
         self.lu = lu
         self.order = order
 
     @property
     def positive_definite(self) -> bool:
-        """All pivots positive."""
         return self.lu is not None
 
     def solve(self, rhs: FloatArray) -> FloatArray:
-        """``A⁻¹ rhs`` for ``rhs`` of shape (n,)."""
         assert self.lu is not None
-        if self.order is None:
-            return np.asarray(self.lu.solve(rhs))
         out = np.empty_like(rhs)
         out[self.order] = self.lu.solve(rhs[self.order])
         return out
+
+
+class _CholmodFactor:
+    """CHOLMOD's factor (valid until the system's next factorisation), or none."""
+
+    def __init__(self, factor: Any | None) -> None:
+        self.factor = factor
+
+    @property
+    def positive_definite(self) -> bool:
+        return self.factor is not None
+
+    def solve(self, rhs: FloatArray) -> FloatArray:
+        assert self.factor is not None
+        from cvxopt import cholmod, matrix
+
+        b = matrix(np.ascontiguousarray(rhs, dtype=np.float64))
+        cholmod.solve(self.factor, b)
+        return np.asarray(b, dtype=np.float64).reshape(-1)
 
 
 def _symmetric_lu(matrix: sp.csc_matrix, ordering: str) -> SuperLU | None:
@@ -71,6 +108,41 @@ def _symmetric_lu(matrix: sp.csc_matrix, ordering: str) -> SuperLU | None:
     return None
 
 
+def block_ordering(indptr: IntArray, indices: IntArray, block: int) -> IntArray:
+    """Fill-reducing elimination order (new position → old index), shape (n,).
+
+    Multiple minimum degree (SuperLU's, on ``A + Aᵀ``) on the graph of the ``block`` ×
+    ``block`` blocks, each block's unknowns kept together in their original order.
+
+    Parameters
+    ----------
+    indptr : (n + 1,) int
+    indices : (nnz,) int
+        CSR pattern; ``n`` a multiple of ``block``.
+    block
+        Unknowns per block (3: the coordinates of a vertex).
+    """
+    n = len(indptr) - 1
+    if n % block:
+        raise ValueError(f"{n} unknowns are not whole blocks of {block}")
+    nodes = n // block
+    rows = np.repeat(np.arange(n), np.diff(indptr)) // block
+    graph = sp.csr_matrix((np.ones(len(indices)), (rows, indices // block)), shape=(nodes, nodes))
+    graph.sum_duplicates()
+    # any symmetric positive-definite matrix on the graph serves: its Laplacian plus I
+    graph.data[:] = -1.0
+    degree = -np.asarray(graph.sum(axis=1)).ravel()
+    laplacian = (graph + sp.diags(degree + 1.0)).tocsc()
+    lu = splu(
+        laplacian,
+        permc_spec="MMD_AT_PLUS_A",
+        diag_pivot_thresh=0.0,
+        options={"SymmetricMode": True},
+    )
+    node_order = np.argsort(lu.perm_c)
+    return np.asarray((block * node_order[:, None] + np.arange(block)).reshape(-1), dtype=np.int64)
+
+
 class SymmetricSystem:
     """Gauged, shifted Newton systems on one CSR pattern.
 
@@ -83,9 +155,21 @@ class SymmetricSystem:
     held : (k,) int
         Coordinates held fixed: their rows and columns become the unit matrix's (scaled
         to the mean diagonal, so pivots stay in range).
+    block
+        Unknowns per vertex, kept together by SuperLU's ordering (:func:`block_ordering`).
+    backend
+        ``auto``, ``cholmod`` or ``superlu`` (module docstring); the one used is
+        :attr:`backend`.
     """
 
-    def __init__(self, indptr: IntArray, indices: IntArray, held: IntArray) -> None:
+    def __init__(
+        self,
+        indptr: IntArray,
+        indices: IntArray,
+        held: IntArray,
+        block: int = 3,
+        backend: str = "auto",
+    ) -> None:
         self.n = len(indptr) - 1
         self.indptr = indptr
         self.indices = indices
@@ -98,10 +182,12 @@ class SymmetricSystem:
         if len(self.diagonal) != self.n:
             raise ValueError("every row of the pattern must hold its diagonal entry")
         self.held_diagonal = np.flatnonzero(self.off & diag)
-        # ordering (new position -> old index) and the CSR data -> permuted CSC data map
-        self._order: IntArray | None = None
-        self._map: IntArray | None = None
-        self._permuted: tuple[IntArray, IntArray] | None = None
+        self.backend = backend_name(backend)
+        self._factorise: Callable[[FloatArray], Factor] = (
+            _Cholmod(indptr, indices)
+            if self.backend == "cholmod"
+            else _SuperLU(indptr, indices, block)
+        )
 
     def gauged(self, data: FloatArray) -> FloatArray:
         """Matrix data (nnz,) with the held rows and columns replaced."""
@@ -116,26 +202,76 @@ class SymmetricSystem:
         if shift != 0.0:
             data = data.copy()
             data[self.diagonal] += shift * np.abs(data[self.diagonal])
-        if self._order is None:
-            matrix = sp.csr_matrix((data, self.indices, self.indptr), shape=(self.n, self.n))
-            lu = _symmetric_lu(matrix.tocsc(), "MMD_AT_PLUS_A")
-            if lu is None:
-                # no usable pivots to read the ordering from: factorise as is this time
-                return Factor(None, None)
-            self._set_order(np.argsort(lu.perm_c))
-            return Factor(lu, None)
-        assert self._map is not None and self._permuted is not None
-        indices, indptr = self._permuted
-        permuted = sp.csc_matrix((data[self._map], indices, indptr), shape=(self.n, self.n))
-        return Factor(_symmetric_lu(permuted, "NATURAL"), self._order)
+        return self._factorise(data)
 
-    def _set_order(self, order: IntArray) -> None:
-        """Index map from CSR data to the data of the permuted matrix in CSC order."""
-        position = np.arange(1, len(self.indices) + 1, dtype=np.float64)
-        matrix = sp.csr_matrix((position, self.indices, self.indptr), shape=(self.n, self.n))
-        permuted = matrix[order][:, order].tocsc()
+
+def backend_name(backend: str) -> str:
+    """``cholmod`` or ``superlu`` for ``auto``, ``cholmod`` or ``superlu``.
+
+    Raises
+    ------
+    ValueError
+        Unknown name, or ``cholmod`` without cvxopt.
+    """
+    if backend not in BACKENDS:
+        raise ValueError(f"linear solver must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "superlu":
+        return backend
+    try:
+        import cvxopt.cholmod  # noqa: F401
+    except ImportError:
+        if backend == "cholmod":
+            raise ValueError(
+                "linear solver 'cholmod' needs cvxopt (pip install 'pmt-lab[fast]')"
+            ) from None
+        return "superlu"
+    return "cholmod"
+
+
+class _SuperLU:
+    """SuperLU on the matrix permuted once by :func:`block_ordering`."""
+
+    def __init__(self, indptr: IntArray, indices: IntArray, block: int) -> None:
+        n = len(indptr) - 1
+        self.n = n
+        self.order = block_ordering(indptr, indices, block)
+        # CSR data -> data of the permuted matrix in CSC order
+        position = np.arange(1, len(indices) + 1, dtype=np.float64)
+        matrix = sp.csr_matrix((position, indices, indptr), shape=(n, n))
+        permuted = matrix[self.order][:, self.order].tocsc()
         permuted.sort_indices()
         self._map = permuted.data.astype(np.int64) - 1
-        self._permuted = (permuted.indices.astype(np.int64), permuted.indptr.astype(np.int64))
-        self._order = order
-        logger.debug("ordering fixed: %d unknowns, %d entries", self.n, len(self.indices))
+        self._indices = permuted.indices.astype(np.int64)
+        self._indptr = permuted.indptr.astype(np.int64)
+
+    def __call__(self, data: FloatArray) -> Factor:
+        permuted = sp.csc_matrix(
+            (data[self._map], self._indices, self._indptr), shape=(self.n, self.n)
+        )
+        return _LUFactor(_symmetric_lu(permuted, "NATURAL"), self.order)
+
+
+class _Cholmod:
+    """CHOLMOD numeric refactorisations of the lower triangle, one symbolic analysis."""
+
+    def __init__(self, indptr: IntArray, indices: IntArray) -> None:
+        from cvxopt import cholmod, matrix, spmatrix
+
+        n = len(indptr) - 1
+        rows = np.repeat(np.arange(n), np.diff(indptr))
+        lower = np.flatnonzero(rows >= indices)
+        # cvxopt stores column-compressed, sorted: read its order off the positions
+        position = matrix((lower + 1).astype(np.float64))
+        self.matrix = spmatrix(position, rows[lower].tolist(), indices[lower].tolist(), (n, n))
+        self._map = np.asarray(self.matrix.V, dtype=np.float64).reshape(-1).astype(np.int64) - 1
+        self.symbolic = cholmod.symbolic(self.matrix, uplo="L")
+
+    def __call__(self, data: FloatArray) -> Factor:
+        from cvxopt import cholmod, matrix
+
+        self.matrix.V = matrix(data[self._map])
+        try:
+            cholmod.numeric(self.matrix, self.symbolic)
+        except ArithmeticError:  # a non-positive pivot: not positive definite
+            return _CholmodFactor(None)
+        return _CholmodFactor(self.symbolic)

@@ -24,10 +24,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.sparse as sp
+from threadpoolctl import threadpool_limits
 
 from pmt_lab.errors import WorkFailedError
 from pmt_lab.morph import energy as en
-from pmt_lab.morph.linear import SymmetricSystem
+from pmt_lab.morph.linear import SymmetricSystem, backend_name
 from pmt_lab.morph.mesh import (
     FilmMesh,
     FloatArray,
@@ -118,6 +119,9 @@ class SolverOptions:
     max_move
         Largest vertex move of one Newton step, in mean membrane edge lengths (a trust
         region: a long step can fold soft membrane through itself).
+    linear_solver
+        Factorisation of the Newton systems: ``auto`` (CHOLMOD when cvxopt is
+        installed, else SuperLU), ``cholmod`` or ``superlu`` (:mod:`.linear`).
     """
 
     steps: int = 8
@@ -130,6 +134,7 @@ class SolverOptions:
     xtol: float = 1e-5
     gtol: float = 1e-4
     max_move: float = 0.3
+    linear_solver: str = "auto"
 
 
 @dataclass
@@ -178,6 +183,7 @@ class SolveReport:
     history: list[tuple[int, int, float, float]] = field(default_factory=list, repr=False)
     check_move: float | None = None
     check_seconds: tuple[float, float] = (0.0, 0.0)
+    linear_solver: str = ""
 
 
 #: Fraction of the rod modulus a fibre triangle keeps across its rod (shear, width).
@@ -375,6 +381,7 @@ def newton(
     increment: int = 0,
     max_move: float = np.inf,
     stats: NewtonStats | None = None,
+    linear_solver: str = "auto",
 ) -> tuple[FloatArray, int, float, float, bool]:
     """Newton's method with a line search from ``x``.
 
@@ -413,6 +420,8 @@ def newton(
         Largest vertex move of one step, mm.
     stats
         Incremented with step and factorisation counts.
+    linear_solver
+        ``auto``, ``cholmod`` or ``superlu`` (:class:`~pmt_lab.morph.linear.SymmetricSystem`).
 
     Returns
     -------
@@ -424,7 +433,7 @@ def newton(
     count = stats if stats is not None else NewtonStats()
     held = gauge_dofs(x)
     asm = model.assembler
-    system = SymmetricSystem(asm.indptr, asm.cols, held)
+    system = SymmetricSystem(asm.indptr, asm.cols, held, backend=linear_solver)
     energy, grads, blocks = model.element_derivatives(x)
     grad = asm.gradient(grads)
     residual = float(np.abs(grad).max())
@@ -603,8 +612,20 @@ def solve(
     report
         Energy, iterations, residual, strains, timing.
     """
-    opts = options or SolverOptions()
+    # SuperLU's BLAS calls are small; OpenBLAS threads would spin between them on the
+    # core the compiled element kernels need (measured: 2-ring dome/full 70 -> 62 s)
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _solve(model, seed_z, options or SolverOptions(), progress)
+
+
+def _solve(
+    model: FilmModel,
+    seed_z: FloatArray | None,
+    opts: SolverOptions,
+    progress: Progress | None,
+) -> tuple[FloatArray, SolveReport]:
     start = time.perf_counter()
+    backend = backend_name(opts.linear_solver)
     flat = model.mesh.vertices
     n = len(flat)
     x = np.column_stack([flat, np.zeros(n) if seed_z is None else np.asarray(seed_z)])
@@ -629,7 +650,16 @@ def solve(
         gtol = opts.gtol if final else opts.step_tolerance * opts.gtol
         xtol = opts.xtol if final else opts.step_tolerance * opts.xtol
         x_new, its, residual, last, converged = newton(
-            model, start_x, its_max, xtol, gtol, history, k, opts.max_move * edge, stats
+            model,
+            start_x,
+            its_max,
+            xtol,
+            gtol,
+            history,
+            k,
+            opts.max_move * edge,
+            stats,
+            backend,
         )
         total += its
         previous = (level, x)
@@ -653,7 +683,15 @@ def solve(
     check_start = time.perf_counter(), time.process_time()
     if converged and opts.check_steps > 0:
         # convergence is demonstrated, not assumed: more steps must not move the shape
-        moved, *_ = newton(model, x, opts.check_steps, 0.0, 0.0, max_move=opts.max_move * edge)
+        moved, *_ = newton(
+            model,
+            x,
+            opts.check_steps,
+            0.0,
+            0.0,
+            max_move=opts.max_move * edge,
+            linear_solver=backend,
+        )
         check_move = float(np.linalg.norm(moved - x, axis=1).max())
     check_seconds = (
         time.perf_counter() - check_start[0],
@@ -679,6 +717,7 @@ def solve(
         history=history,
         check_move=check_move,
         check_seconds=check_seconds,
+        linear_solver=backend,
     )
     logger.info(
         "morph: E %.6g N·mm, %d iterations, residual %.2e N, %s in %.1f s",

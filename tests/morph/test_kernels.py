@@ -15,7 +15,7 @@ from hypothesis.extra.numpy import arrays
 from scipy.sparse.linalg import spsolve
 
 from pmt_lab.morph import kernels as kn
-from pmt_lab.morph.linear import SymmetricSystem
+from pmt_lab.morph.linear import SymmetricSystem, backend_name, block_ordering
 
 coords = arrays(np.float64, (4, 3), elements=st.floats(-2.0, 2.0, allow_nan=False))
 
@@ -137,13 +137,26 @@ def _laplacian_system(n: int) -> sp.csr_matrix:
     return sp.csr_matrix(sp.kron(one, eye) + sp.kron(eye, one) + sp.eye(n * n))
 
 
-def test_reused_ordering_solves_like_a_direct_solve() -> None:
+BACKENDS = [
+    "superlu",
+    pytest.param(
+        "cholmod",
+        marks=pytest.mark.skipif(backend_name("auto") != "cholmod", reason="cvxopt not installed"),
+    ),
+]
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_factorisations_solve_like_a_direct_solve(backend: str) -> None:
     a = _laplacian_system(12)
     a.sort_indices()
     rng = np.random.default_rng(0)
     held = np.array([0, 5])
-    system = SymmetricSystem(a.indptr.astype(np.int64), a.indices.astype(np.int64), held)
-    for trial in range(3):  # the first factorisation finds the ordering, later ones reuse it
+    system = SymmetricSystem(
+        a.indptr.astype(np.int64), a.indices.astype(np.int64), held, block=1, backend=backend
+    )
+    assert system.backend == backend
+    for trial in range(3):  # one ordering serves every matrix of the pattern
         values = a.copy()
         values.data = values.data * (1.0 + 0.1 * trial)
         data = system.gauged(values.data)
@@ -155,12 +168,21 @@ def test_reused_ordering_solves_like_a_direct_solve() -> None:
         np.testing.assert_allclose(factor.solve(rhs), expected, rtol=1e-10, atol=1e-12)
         assert np.all(factor.solve(rhs)[held] == 0.0)
     # an indefinite matrix is refused; a large enough shift makes it definite
-    indefinite = a.copy()
-    indefinite.data = np.where(
-        a.indices == np.repeat(np.arange(a.shape[0]), np.diff(a.indptr)), -1.0, a.data
+    on_diagonal = a.indices == np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))
+    indefinite = np.where(on_diagonal, -1.0, a.data)
+    assert not system.factor(indefinite).positive_definite
+    shifted = system.factor(indefinite, 10.0)  # a refusal leaves the system usable
+    assert shifted.positive_definite
+    expected_matrix = sp.csr_matrix((np.where(on_diagonal, 9.0, a.data), a.indices, a.indptr))
+    np.testing.assert_allclose(
+        shifted.solve(rhs), spsolve(expected_matrix.tocsc(), rhs), rtol=1e-10, atol=1e-12
     )
-    assert not system.factor(indefinite.data).positive_definite
-    assert system.factor(indefinite.data, 10.0).positive_definite
+
+
+def test_unknown_or_missing_backend_is_refused() -> None:
+    with pytest.raises(ValueError, match="one of auto, cholmod, superlu"):
+        backend_name("umfpack")
+    assert backend_name("superlu") == "superlu"
 
 
 def test_pattern_without_a_diagonal_entry_is_refused() -> None:
@@ -169,3 +191,15 @@ def test_pattern_without_a_diagonal_entry_is_refused() -> None:
         SymmetricSystem(
             a.indptr.astype(np.int64), a.indices.astype(np.int64), np.array([], dtype=np.int64)
         )
+
+
+def test_block_ordering_keeps_a_vertex_together_and_refuses_partial_blocks() -> None:
+    a = sp.csr_matrix(sp.kron(_laplacian_system(5), np.ones((3, 3))))
+    a.sort_indices()
+    order = block_ordering(a.indptr.astype(np.int64), a.indices.astype(np.int64), 3)
+    assert sorted(order) == list(range(a.shape[0]))
+    blocks = order.reshape(-1, 3)
+    np.testing.assert_array_equal(blocks - blocks[:, :1], np.tile([0, 1, 2], (len(blocks), 1)))
+    assert np.all(blocks[:, 0] % 3 == 0)
+    with pytest.raises(ValueError, match="whole blocks"):
+        block_ordering(a.indptr[:-1].astype(np.int64), a.indices.astype(np.int64), 3)
