@@ -85,6 +85,7 @@ def run(args: argparse.Namespace) -> int:
             "unrecovered_segments": rep.unrecovered_segments,
         },
         "resolution": args.resolution,
+        "linear_solver": rep.linear_solver,
         "source": args.source,
         "files": files,
         "seconds": time.perf_counter() - start,

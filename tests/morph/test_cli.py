@@ -1,4 +1,5 @@
-"""``pmt-lab morph``: bad input exits 2 with a message naming the problem."""
+"""``pmt-lab morph``: bad input exits 2 with a message naming the problem; a design gives
+the JSON contract."""
 
 from __future__ import annotations
 
@@ -54,3 +55,34 @@ def test_design_correct_bad_resolution_exits_2(
     args = ["design", "dome", "--correct", "1", "--morph-resolution", "huge"]
     assert main([*args, "--out", str(tmp_path / "d")]) == 2
     assert "resolution" in capsys.readouterr().err
+
+
+def test_morph_json_carries_the_contract_keys_and_the_factorisation(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "d"
+    args = ["design", "dome", "--rings", "1", "--diagonal", "36", "--out", str(out)]
+    assert main([*args, "--no-store"]) == 0
+    capsys.readouterr()
+    assert main(["morph", str(out), "--resolution", "2.2", "--json"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    for key in (
+        "mean_deviation_pct",
+        "max_deviation_pct",
+        "star_flips",
+        "stars",
+        "mirror_branch",
+        "converged",
+        "iterations",
+        "residual_n",
+        "energy_nmm",
+        "max_rod_strain",
+        "membrane_stretch",
+        "mesh",
+        "files",
+        "seconds",
+    ):
+        assert key in summary, key
+    assert summary["converged"] is True
+    assert summary["linear_solver"] in ("cholmod", "superlu")
+    assert Path(summary["files"]["stl"]).is_file()
