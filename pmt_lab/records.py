@@ -10,6 +10,7 @@ computes a design or an evaluation, and nothing here prints.
 
 from __future__ import annotations
 
+import hashlib
 import io
 import json
 import logging
@@ -17,6 +18,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from pmt_lab.db import Database
@@ -209,6 +211,37 @@ def store_design_files(
         )
         logger.info("stored design %d (%s) for sample %s", row.id, target_name, sample_id)
         return row.id
+
+
+def find_design_by_report(db: Database, report_path: str | Path) -> int | None:
+    """The stored design whose design.json has exactly these bytes (newest first), or
+    ``None``: how a design folder on disk is matched to its database record."""
+    digest = hashlib.sha256(Path(report_path).read_bytes()).hexdigest()
+    with db.read() as session:
+        for row in session.scalars(select(Design).order_by(Design.id.desc())):
+            if (row.files or {}).get("report") == digest:
+                return int(row.id)
+    return None
+
+
+def record_prediction(
+    db: Database, actor: Actor, design_id: int, mean_pct: float, details: Mapping[str, Any]
+) -> None:
+    """Keep the forward model's predicted mean deviation (% of the target's diagonal) on a
+    stored design, with a ``design.predicted`` event carrying ``details`` (what predicted
+    it: resolution, max deviation, convergence…)."""
+    with db.write() as session:
+        row = session.get(Design, design_id)
+        if row is None:
+            raise BadInputError(f"no design with id {design_id} in the database")
+        row.predicted_deviation_pct = mean_pct
+        record_event(
+            session,
+            actor,
+            "design.predicted",
+            {"design_id": design_id, "mean_deviation_pct": mean_pct, **details},
+        )
+    logger.info("design %d: predicted mean deviation %.2f %%", design_id, mean_pct)
 
 
 def evaluation_fields(row: Evaluation) -> dict[str, Any]:

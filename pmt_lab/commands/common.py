@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from pmt_lab.config import LoadedSettings, load_settings
 from pmt_lab.db import Database, open_database
@@ -36,3 +37,17 @@ def open_db_from_args(args: argparse.Namespace) -> tuple[Database, Actor]:
     db = open_database(settings)
     operator = getattr(args, "operator", None) or settings.station.operator
     return db, Actor(operator=operator, station=settings.station.name)
+
+
+def database_exists(args: argparse.Namespace) -> tuple[bool, str]:
+    """Whether the configured database is there to read (a SQLite file is not created),
+    and where it is (password redacted)."""
+    from pmt_lab.db.database import redacted
+
+    url = load_from_args(args).settings.database_url()
+    where = redacted(url)
+    if url.get_backend_name() == "sqlite":
+        if url.database in (None, "", ":memory:"):
+            return False, where
+        return Path(url.database).expanduser().exists(), where
+    return True, where

@@ -27,7 +27,7 @@ from pmt_lab.commands.common import (
     add_db_option,
     add_json_option,
     add_operator_option,
-    load_from_args,
+    database_exists,
     open_db_from_args,
 )
 from pmt_lab.design.materials import PERIMETER_MODES
@@ -123,19 +123,6 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     parser.set_defaults(handler=run)
 
 
-def _database_exists(args: argparse.Namespace) -> tuple[bool, str]:
-    """Whether the configured database is there to read (a SQLite file is not created)."""
-    from pmt_lab.db.database import redacted
-
-    url = load_from_args(args).settings.database_url()
-    where = redacted(url)
-    if url.get_backend_name() == "sqlite":
-        if url.database in (None, "", ":memory:"):
-            return False, where
-        return Path(url.database).expanduser().exists(), where
-    return True, where
-
-
 def _shrink_ratios(
     args: argparse.Namespace, db: Database | None, where: str, exists: bool
 ) -> ShrinkRatios:
@@ -174,7 +161,7 @@ def _storing(args: argparse.Namespace, exists: bool, where: str) -> tuple[bool, 
 
 def run(args: argparse.Namespace) -> int:
     """Run one design and write its files; store it when a database is configured."""
-    exists, where = _database_exists(args)
+    exists, where = database_exists(args)
     store, _ = _storing(args, exists, where)
     wants_db = store or args.ratios == "calibration"
     if not (wants_db or (exists and args.ratios == "auto")):
@@ -309,6 +296,22 @@ def _run(
             f"stored design {design_id} in {where}"
             + ("" if sample is None else f" and attached it to sample {sample[1]}")
         )
+        if correction is not None:
+            from pmt_lab.records import record_prediction
+
+            best = correction.history[correction.best_iteration]
+            record_prediction(
+                db,
+                actor,
+                design_id,
+                float(best["mean_deviation_pct"]),
+                {
+                    "source": "design --correct",
+                    "iteration": correction.best_iteration,
+                    "max_deviation_pct": best["max_deviation_pct"],
+                    "resolution": str(args.morph_resolution),
+                },
+            )
     elif store_note:
         progress(f"not stored: {store_note}")
     seconds = time.perf_counter() - start

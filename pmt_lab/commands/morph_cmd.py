@@ -1,4 +1,10 @@
-"""``pmt-lab morph DESIGN_DIR``: predict the dried shape of a design and its deviation."""
+"""``pmt-lab morph DESIGN_DIR``: predict the dried shape of a design and its deviation.
+
+When a database is configured (as for ``pmt-lab design``: an existing SQLite file or a
+server URL) and the folder's design.json is one it stores, the predicted mean deviation is
+kept on that design (``design.predicted`` event; the TUI's Designs screen shows it),
+unless ``--no-store``. A morph that did not converge is not kept: it is no prediction.
+"""
 
 from __future__ import annotations
 
@@ -9,7 +15,13 @@ import time
 from pathlib import Path
 from typing import Any
 
-from pmt_lab.commands.common import add_json_option
+from pmt_lab.commands.common import (
+    add_db_option,
+    add_json_option,
+    add_operator_option,
+    database_exists,
+    open_db_from_args,
+)
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -30,8 +42,58 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default="bitmap",
         help="rods from the exposure PNG or from the FOLD crease pattern",
     )
+    parser.add_argument(
+        "--no-store",
+        action="store_true",
+        help="do not keep the prediction on the design's database record",
+    )
+    add_db_option(parser)
+    add_operator_option(parser)
     add_json_option(parser)
     parser.set_defaults(handler=run)
+
+
+def _keep_prediction(args: argparse.Namespace, design_dir: Path, rep: Any) -> dict[str, Any]:
+    """Store the predicted deviation on the design's record; say what happened."""
+    from sqlalchemy.exc import SQLAlchemyError
+
+    from pmt_lab.errors import WorkFailedError
+    from pmt_lab.records import find_design_by_report, record_prediction
+
+    if args.no_store:
+        return {"prediction_stored": False, "design_id": None, "store_note": "--no-store"}
+    exists, where = database_exists(args)
+    note = None
+    if not exists:
+        note = f"no database at {where}"
+    elif rep.mean_deviation_pct is None:
+        note = "the design names no target to compare with"
+    elif not rep.converged:
+        note = "the forward model did not converge: no prediction to keep"
+    if note is not None:
+        return {"prediction_stored": False, "design_id": None, "store_note": note}
+    db, actor = open_db_from_args(args)
+    try:
+        design_id = find_design_by_report(db, design_dir / "design.json")
+        if design_id is None:
+            note = f"its design.json matches no design stored in {where}"
+            return {"prediction_stored": False, "design_id": None, "store_note": note}
+        details = {
+            "source": "morph",
+            "max_deviation_pct": rep.max_deviation_pct,
+            "resolution": str(args.resolution),
+            "iterations": rep.iterations,
+            "linear_solver": rep.linear_solver,
+        }
+        record_prediction(db, actor, design_id, float(rep.mean_deviation_pct), details)
+    except (SQLAlchemyError, OSError) as exc:
+        raise WorkFailedError(
+            f"the morph's files were written but keeping its prediction in {where} failed "
+            f"({type(exc).__name__}: {exc}); fix the database and run again, or use --no-store"
+        ) from exc
+    finally:
+        db.dispose()
+    return {"prediction_stored": True, "design_id": design_id, "store_note": None}
 
 
 def run(args: argparse.Namespace) -> int:
@@ -90,9 +152,17 @@ def run(args: argparse.Namespace) -> int:
         "files": files,
         "seconds": time.perf_counter() - start,
     }
-    report_path.write_text(
-        json.dumps({**summary, "report": rep.as_dict()}, indent=2, default=str), encoding="utf-8"
-    )
+    try:
+        summary.update(_keep_prediction(args, design_dir, rep))
+    finally:  # the report is written whether or not the database took the prediction
+        report_path.write_text(
+            json.dumps({**summary, "report": rep.as_dict()}, indent=2, default=str),
+            encoding="utf-8",
+        )
+    if summary["prediction_stored"]:
+        progress(f"kept the prediction on design {summary['design_id']}")
+    else:
+        progress(f"prediction not kept: {summary['store_note']}")
     progress(f"wrote {stl} in {summary['seconds']:.1f} s")
     if args.json:
         print(json.dumps(summary))

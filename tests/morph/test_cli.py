@@ -86,3 +86,68 @@ def test_morph_json_carries_the_contract_keys_and_the_factorisation(
     assert summary["converged"] is True
     assert summary["linear_solver"] in ("cholmod", "superlu")
     assert Path(summary["files"]["stl"]).is_file()
+
+
+def test_morph_keeps_its_prediction_on_the_stored_design(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from sqlalchemy import select
+
+    from pmt_lab.db import open_database
+    from pmt_lab.db.models import Design, Event
+
+    url = f"sqlite:///{tmp_path / 'station.db'}"
+    out = tmp_path / "d"
+    args = ["design", "dome", "--rings", "1", "--diagonal", "36", "--out", str(out)]
+    assert main([*args, "--db", url, "--store", "--json"]) == 0
+    design_id = json.loads(capsys.readouterr().out)["design_id"]
+    morph = ["morph", str(out), "--resolution", "2.2", "--db", url, "--json"]
+    assert main(morph) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["prediction_stored"] is True and summary["design_id"] == design_id
+    from pmt_lab.config import load_settings
+
+    db = open_database(load_settings(None, {"database.url": url}).settings)
+    try:
+        with db.read() as session:
+            row = session.get(Design, design_id)
+            assert row is not None
+            assert row.predicted_deviation_pct == pytest.approx(summary["mean_deviation_pct"])
+            kinds = [e.kind for e in session.scalars(select(Event))]
+            assert "design.predicted" in kinds
+    finally:
+        db.dispose()
+    # an edited design.json is another design: nothing is kept, and the JSON says why
+    report = json.loads((out / "design.json").read_text(encoding="utf-8"))
+    report["note"] = "edited"
+    (out / "design.json").write_text(json.dumps(report), encoding="utf-8")
+    assert main(morph) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["prediction_stored"] is False
+    assert "matches no design stored" in summary["store_note"]
+    assert main([*morph, "--no-store"]) == 0
+    assert json.loads(capsys.readouterr().out)["store_note"] == "--no-store"
+
+
+def test_design_correct_keeps_the_best_prediction_on_the_stored_design(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pmt_lab.config import load_settings
+    from pmt_lab.db import open_database
+    from pmt_lab.db.models import Design
+
+    url = f"sqlite:///{tmp_path / 'station.db'}"
+    args = ["design", "dome", "--rings", "1", "--diagonal", "36", "--out", str(tmp_path / "d")]
+    extra = ["--correct", "1", "--morph-resolution", "2.2", "--db", url, "--store", "--json"]
+    assert main([*args, *extra]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    correction = summary["correction"]
+    best = correction["deviation_per_iteration"][correction["best_iteration"]]
+    db = open_database(load_settings(None, {"database.url": url}).settings)
+    try:
+        with db.read() as session:
+            row = session.get(Design, summary["design_id"])
+            assert row is not None
+            assert row.predicted_deviation_pct == pytest.approx(best["mean_deviation_pct"])
+    finally:
+        db.dispose()
