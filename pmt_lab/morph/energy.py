@@ -354,33 +354,6 @@ class Assembler:
 GAUSS_CALIBRATION = POISSON + BENDING_CALIBRATION * 2.4
 
 
-def corner_angle_derivatives(
-    x: FloatArray, faces: IntArray, hessian: bool = True
-) -> tuple[FloatArray, FloatArray, FloatArray | None]:
-    """Interior angles of every triangle corner with gradients and Hessians (compiled:
-    :mod:`.kernels`).
-
-    ``θ = atan2(|a × b|, a · b)`` with ``a, b`` the two edges leaving the corner.
-
-    Parameters
-    ----------
-    x : (n, 3) float
-        Positions, mm.
-    faces : (m, 3) int
-
-    Returns
-    -------
-    theta : (m, 3) float
-        Angle at each corner, radians.
-    grad : (m, 3, 9) float
-        dθ/d(x0, x1, x2) in the triangle's vertex order, 1/mm.
-    hess : (m, 3, 9, 9) float or None
-        Exact second derivatives in the triangle's vertex order, 1/mm².
-    """
-    theta, grad, hess = kn.corner_angles(x, faces, _mode(hessian))
-    return theta, grad, hess if hessian else None
-
-
 def gauss_weights(
     flat: FloatArray, faces: IntArray, plate: FloatArray, boundary: IntArray
 ) -> FloatArray:
@@ -409,11 +382,6 @@ def gauss_weights(
     d_v = cell / np.maximum(compliance, 1e-300)
     d_v[boundary] = 0.0
     return np.asarray(GAUSS_CALIBRATION * d_v[faces])
-
-
-def corner_angles(x: FloatArray, faces: IntArray) -> FloatArray:
-    """Interior angle at every triangle corner, radians, shape (m, 3) (no derivatives)."""
-    return kn.corner_angles(x, faces, kn.ENERGY)[0]
 
 
 def gauss_energy(

@@ -70,11 +70,54 @@ def _skew_into(v: FloatArray, out: FloatArray, r: int, c: int, sign: float) -> N
     out[r + 2, c + 1] = sign * v[0]
 
 
+@_compiled()
+def _vertex_gradient(local: FloatArray, coef: FloatArray, out: FloatArray) -> None:
+    """``out[3v + c] = Σ_p coef[v, p] local[3p + c]``: a gradient in edge vectors (3 per
+    edge) as one in vertex positions, for edges ``e_p = Σ_v coef[v, p] x_v``."""
+    for v in range(coef.shape[0]):
+        for c in range(3):
+            acc = 0.0
+            for p in range(coef.shape[1]):
+                if coef[v, p] != 0.0:
+                    acc += coef[v, p] * local[3 * p + c]
+            out[3 * v + c] = acc
+
+
+@_compiled()
+def _vertex_hessian(local: FloatArray, coef: FloatArray, out: FloatArray) -> None:
+    """``out = Cᵀ sym(local) C`` for the same edge map as :func:`_vertex_gradient`, with
+    ``sym`` the symmetric part: the upper triangle is computed and mirrored, so ``out``
+    is exactly symmetric."""
+    count = coef.shape[0]
+    edges = coef.shape[1]
+    for v in range(count):
+        for w in range(v, count):
+            for c in range(3):
+                for d in range(3):
+                    if w == v and d < c:
+                        continue
+                    acc = 0.0
+                    for p in range(edges):
+                        cv = coef[v, p]
+                        if cv == 0.0:
+                            continue
+                        for q in range(edges):
+                            cw = coef[w, q]
+                            if cw == 0.0:
+                                continue
+                            sym = 0.5 * (local[3 * p + c, 3 * q + d] + local[3 * q + d, 3 * p + c])
+                            acc += cv * cw * sym
+                    out[3 * v + c, 3 * w + d] = acc
+                    out[3 * w + d, 3 * v + c] = acc
+
+
 # --- hinge bend angle ---------------------------------------------------------------------
 
 #: (u, a, b) in terms of the hinge vertices (i, j, k, l): u = x_j − x_i, a = x_k − x_i,
 #: b = x_l − x_i. Row = vertex, column = which of u, a, b.
 _HINGE_MAP = np.array([[-1.0, -1.0, -1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]])
+#: (a, b) of a corner in terms of (x_v, x_nxt, x_prv): a = x_nxt − x_v, b = x_prv − x_v.
+_CORNER_MAP = np.array([[-1.0, -1.0], [1.0, 0.0], [0.0, 1.0]])
 
 
 @_compiled()
@@ -128,12 +171,9 @@ def _hinge_local(
     for p in range(9):
         gy[p] = -(det * gn[p] + n * gdet[p])
         num[p] = big_x * gy[p] - big_y * gx[p]
-    for v in range(4):
-        for c in range(3):
-            acc = 0.0
-            for blk in range(3):
-                acc += _HINGE_MAP[v, blk] * num[3 * blk + c]
-            g12[3 * v + c] = acc / rho
+    _vertex_gradient(num, _HINGE_MAP, g12)
+    for p in range(12):
+        g12[p] /= rho
     if mode == 1:
         return float(theta)
     hx = s[:, 9:18]
@@ -172,26 +212,7 @@ def _hinge_local(
             first = big_x * hy - big_y * hx[p, q] + gx[p] * gy[q] - gy[p] * gx[q]
             second = num[p] * (2.0 * big_x * gx[q] + 2.0 * big_y * gy[q])
             ht[p, q] = first / rho - second / (rho * rho)
-    # upper triangle, mirrored: exactly symmetric
-    for v in range(4):
-        for w in range(v, 4):
-            for c in range(3):
-                for d in range(3):
-                    if w == v and d < c:
-                        continue
-                    acc = 0.0
-                    for p in range(3):
-                        cv = _HINGE_MAP[v, p]
-                        if cv == 0.0:
-                            continue
-                        for q in range(3):
-                            cw = _HINGE_MAP[w, q]
-                            if cw == 0.0:
-                                continue
-                            sym = 0.5 * (ht[3 * p + c, 3 * q + d] + ht[3 * q + d, 3 * p + c])
-                            acc += cv * cw * sym
-                    h12[3 * v + c, 3 * w + d] = acc
-                    h12[3 * w + d, 3 * v + c] = acc
+    _vertex_hessian(ht, _HINGE_MAP, h12)
     return float(theta)
 
 
@@ -287,12 +308,10 @@ def _corner_local(
         gc[3 + p] = a[p]
     for p in range(6):
         num[p] = cs * gs[p] - sn * gc[p]
-    for c in range(3):
-        ga = num[c] / rho
-        gb = num[3 + c] / rho
-        g9[c] = -(ga + gb)
-        g9[3 + c] = ga
-        g9[6 + c] = gb
+    g_ab = s[5, 0:6]
+    for p in range(6):
+        g_ab[p] = num[p] / rho
+    _vertex_gradient(g_ab, _CORNER_MAP, g9)
     if mode == 1:
         return float(theta)
     # jn = dn/d(a, b) = [−[b]×, [a]×] (3, 6); d²n_i/da_j db_k = ε_ijk
@@ -323,28 +342,32 @@ def _corner_local(
             hab[p, q] = (cs * hs - sn * d2dot + gc[p] * gs[q] - gs[p] * gc[q]) / rho - num[p] * (
                 2.0 * sn * gs[q] + 2.0 * cs * gc[q]
             ) / (rho * rho)
-    # (a, b) = C (x_v, x_nxt, x_prv): a = x_nxt − x_v, b = x_prv − x_v
-    # upper triangle, mirrored: exactly symmetric
-    for vi in range(3):
-        for wi in range(vi, 3):
-            for c in range(3):
-                for d in range(3):
-                    if wi == vi and d < c:
-                        continue
-                    acc = 0.0
-                    for p in range(2):
-                        cv = -1.0 if vi == 0 else (1.0 if vi == p + 1 else 0.0)
-                        if cv == 0.0:
-                            continue
-                        for q in range(2):
-                            cw = -1.0 if wi == 0 else (1.0 if wi == q + 1 else 0.0)
-                            if cw == 0.0:
-                                continue
-                            sym = 0.5 * (hab[3 * p + c, 3 * q + d] + hab[3 * q + d, 3 * p + c])
-                            acc += cv * cw * sym
-                    h9[3 * vi + c, 3 * wi + d] = acc
-                    h9[3 * wi + d, 3 * vi + c] = acc
+    _vertex_hessian(hab, _CORNER_MAP, h9)
     return float(theta)
+
+
+@_compiled()
+def _add_corner(
+    k: int,
+    scale: float,
+    mode: int,
+    g9: FloatArray,
+    h9: FloatArray,
+    grad: FloatArray,
+    hess: FloatArray,
+) -> None:
+    """Add ``scale`` × corner ``k``'s gradient (and, in mode 2, Hessian) — in the corner's
+    order (x_v, x_nxt, x_prv) — to a triangle's (9,) and (9, 9) blocks in its own vertex
+    order: the corner's local vertex i is the triangle's vertex (k + i) % 3."""
+    for i in range(3):
+        ti = (k + i) % 3
+        for c in range(3):
+            grad[3 * ti + c] += scale * g9[3 * i + c]
+            if mode == 2:
+                for j in range(3):
+                    tj = (k + j) % 3
+                    for d in range(3):
+                        hess[3 * ti + c, 3 * tj + d] += scale * h9[3 * i + c, 3 * j + d]
 
 
 @_compiled(parallel=True)
@@ -361,18 +384,8 @@ def _corner_angles(
             for k in range(3):
                 v, nxt, prv = faces[f, k], faces[f, (k + 1) % 3], faces[f, (k + 2) % 3]
                 theta[f, k] = _corner_local(x, v, nxt, prv, mode, s, g9, h9)
-                if mode == 0:
-                    continue
-                # local vertex i of corner k is the triangle's vertex (k + i) % 3
-                for i in range(3):
-                    ti = (k + i) % 3
-                    for c in range(3):
-                        grad[f, k, 3 * ti + c] = g9[3 * i + c]
-                        if mode == 2:
-                            for j in range(3):
-                                tj = (k + j) % 3
-                                for d in range(3):
-                                    hess[f, k, 3 * ti + c, 3 * tj + d] = h9[3 * i + c, 3 * j + d]
+                if mode >= 1:
+                    _add_corner(k, 1.0, mode, g9, h9, grad[f, k], hess[f, k] if mode == 2 else h9)
 
 
 @_compiled(parallel=True)
@@ -402,17 +415,8 @@ def _gauss(
                 w = weights[f, k]
                 t = _corner_local(x, v, nxt, prv, mode, s, g9, h9)
                 total -= w * t
-                if mode == 0:
-                    continue
-                for i in range(3):
-                    ti = (k + i) % 3
-                    for c in range(3):
-                        grad[f, 3 * ti + c] -= w * g9[3 * i + c]
-                        if mode == 2:
-                            for j in range(3):
-                                tj = (k + j) % 3
-                                for d in range(3):
-                                    hess[f, 3 * ti + c, 3 * tj + d] -= w * h9[3 * i + c, 3 * j + d]
+                if mode >= 1:
+                    _add_corner(k, -w, mode, g9, h9, grad[f], hess[f] if mode == 2 else h9)
             energy[f] = total
 
 
