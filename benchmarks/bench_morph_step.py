@@ -4,8 +4,8 @@ On the 2-ring dome (perimeter none) at the accuracy table's mesh (membrane edge 
 rod edge 0.84 mm), at its dried equilibrium (solved first; that solve's time and Newton
 steps are printed too): the element derivatives with Hessians (stretching, hinges,
 angle defects, rod fibres), the energy alone (one line-search trial), the Hessian
-assembly, setting up the Newton system (the fill-reducing ordering, once per
-continuation increment), a factorisation and a solve. Medians of
+assembly, setting up the Newton systems (ordering or symbolic analysis, once per
+solve), a factorisation and a solve. Medians of
 ``PMT_BENCH_STEP_REPEATS`` (default 15) calls, milliseconds.
 """
 
@@ -78,7 +78,7 @@ def main() -> list[Row]:
         ),
         ("energy only (one line-search trial)", _median_ms(lambda: model.energy(x), repeats), "ms"),
         ("Hessian assembly", _median_ms(lambda: asm.hessian_data(blocks), repeats), "ms"),
-        ("Newton system set-up (ordering)", setup, "ms"),
+        ("Newton system set-up (once per solve)", setup, "ms"),
         ("factorisation", _median_ms(lambda: system.factor(data), repeats), "ms"),
         ("Hessian positive definite at equilibrium", float(factor.positive_definite), ""),
         ("solve", solve_ms, "ms"),

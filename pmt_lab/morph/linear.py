@@ -146,15 +146,18 @@ def block_ordering(indptr: IntArray, indices: IntArray, block: int) -> IntArray:
 class SymmetricSystem:
     """Gauged, shifted Newton systems on one CSR pattern.
 
+    The ordering (or CHOLMOD's symbolic analysis) depends on the pattern only, so one
+    system serves a whole solve; :meth:`hold` changes the held coordinates between
+    continuation increments.
+
     Parameters
     ----------
     indptr : (n + 1,) int
     indices : (nnz,) int
         The CSR pattern (column indices, sorted within rows) of every matrix whose data
         is passed in; each row holds its diagonal entry.
-    held : (k,) int
-        Coordinates held fixed: their rows and columns become the unit matrix's (scaled
-        to the mean diagonal, so pivots stay in range).
+    held : (k,) int, optional
+        Coordinates held fixed (see :meth:`hold`); none by default.
     block
         Unknowns per vertex, kept together by SuperLU's ordering (:func:`block_ordering`).
     backend
@@ -166,28 +169,33 @@ class SymmetricSystem:
         self,
         indptr: IntArray,
         indices: IntArray,
-        held: IntArray,
+        held: IntArray | None = None,
         block: int = 3,
         backend: str = "auto",
     ) -> None:
         self.n = len(indptr) - 1
         self.indptr = indptr
         self.indices = indices
-        rows = np.repeat(np.arange(self.n), np.diff(indptr))
-        is_held = np.zeros(self.n, dtype=bool)
-        is_held[held] = True
-        self.off = is_held[rows] | is_held[indices]
-        diag = rows == indices
-        self.diagonal = np.flatnonzero(diag)
+        self._rows = np.repeat(np.arange(self.n), np.diff(indptr))
+        self._on_diagonal = self._rows == indices
+        self.diagonal = np.flatnonzero(self._on_diagonal)
         if len(self.diagonal) != self.n:
             raise ValueError("every row of the pattern must hold its diagonal entry")
-        self.held_diagonal = np.flatnonzero(self.off & diag)
+        self.hold(np.zeros(0, dtype=np.int64) if held is None else held)
         self.backend = backend_name(backend)
         self._factorise: Callable[[FloatArray], Factor] = (
             _Cholmod(indptr, indices)
             if self.backend == "cholmod"
             else _SuperLU(indptr, indices, block)
         )
+
+    def hold(self, held: IntArray) -> None:
+        """Hold these coordinates (k,): their rows and columns become the unit matrix's
+        (scaled to the mean diagonal, so pivots stay in range)."""
+        is_held = np.zeros(self.n, dtype=bool)
+        is_held[held] = True
+        self.off = is_held[self._rows] | is_held[self.indices]
+        self.held_diagonal = np.flatnonzero(self.off & self._on_diagonal)
 
     def gauged(self, data: FloatArray) -> FloatArray:
         """Matrix data (nnz,) with the held rows and columns replaced."""

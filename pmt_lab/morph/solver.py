@@ -28,7 +28,7 @@ from threadpoolctl import threadpool_limits
 
 from pmt_lab.errors import WorkFailedError
 from pmt_lab.morph import energy as en
-from pmt_lab.morph.linear import SymmetricSystem, backend_name
+from pmt_lab.morph.linear import SymmetricSystem
 from pmt_lab.morph.mesh import (
     FilmMesh,
     FloatArray,
@@ -381,7 +381,7 @@ def newton(
     increment: int = 0,
     max_move: float = np.inf,
     stats: NewtonStats | None = None,
-    linear_solver: str = "auto",
+    system: SymmetricSystem | None = None,
 ) -> tuple[FloatArray, int, float, float, bool]:
     """Newton's method with a line search from ``x``.
 
@@ -420,8 +420,9 @@ def newton(
         Largest vertex move of one step, mm.
     stats
         Incremented with step and factorisation counts.
-    linear_solver
-        ``auto``, ``cholmod`` or ``superlu`` (:class:`~pmt_lab.morph.linear.SymmetricSystem`).
+    system
+        The Newton systems of ``model``'s pattern (:class:`.linear.SymmetricSystem`),
+        reused across calls; default: a new one (``auto`` backend).
 
     Returns
     -------
@@ -433,7 +434,9 @@ def newton(
     count = stats if stats is not None else NewtonStats()
     held = gauge_dofs(x)
     asm = model.assembler
-    system = SymmetricSystem(asm.indptr, asm.cols, held, backend=linear_solver)
+    if system is None:
+        system = SymmetricSystem(asm.indptr, asm.cols)
+    system.hold(held)
     energy, grads, blocks = model.element_derivatives(x)
     grad = asm.gradient(grads)
     residual = float(np.abs(grad).max())
@@ -625,7 +628,9 @@ def _solve(
     progress: Progress | None,
 ) -> tuple[FloatArray, SolveReport]:
     start = time.perf_counter()
-    backend = backend_name(opts.linear_solver)
+    system = SymmetricSystem(
+        model.assembler.indptr, model.assembler.cols, backend=opts.linear_solver
+    )
     flat = model.mesh.vertices
     n = len(flat)
     x = np.column_stack([flat, np.zeros(n) if seed_z is None else np.asarray(seed_z)])
@@ -659,7 +664,7 @@ def _solve(
             k,
             opts.max_move * edge,
             stats,
-            backend,
+            system,
         )
         total += its
         previous = (level, x)
@@ -690,7 +695,7 @@ def _solve(
             0.0,
             0.0,
             max_move=opts.max_move * edge,
-            linear_solver=backend,
+            system=system,
         )
         check_move = float(np.linalg.norm(moved - x, axis=1).max())
     check_seconds = (
@@ -717,7 +722,7 @@ def _solve(
         history=history,
         check_move=check_move,
         check_seconds=check_seconds,
-        linear_solver=backend,
+        linear_solver=system.backend,
     )
     logger.info(
         "morph: E %.6g N·mm, %d iterations, residual %.2e N, %s in %.1f s",
