@@ -190,15 +190,17 @@ def _store(
     perimeter: str,
     out_dir: Path,
     where: str,
+    prediction: tuple[float, dict[str, object]] | None = None,
 ) -> int:
-    """Store the written design; a failure keeps the files and says where they are."""
+    """Store the written design (and the correction loop's predicted deviation with its
+    details); a failure keeps the files and says where they are."""
     from sqlalchemy.exc import SQLAlchemyError
 
     from pmt_lab.errors import WorkFailedError
-    from pmt_lab.records import store_design
+    from pmt_lab.records import record_prediction, store_design
 
     try:
-        return store_design(
+        design_id = store_design(
             db,
             actor,
             result,
@@ -206,6 +208,9 @@ def _store(
             sample_id=None if sample is None else sample[0],
             perimeter=perimeter,
         )
+        if prediction is not None:
+            record_prediction(db, actor, design_id, *prediction)
+        return design_id
     except (SQLAlchemyError, OSError) as exc:
         raise WorkFailedError(
             f"the design was written to {out_dir} but storing it in {where} failed "
@@ -291,19 +296,10 @@ def _run(
     store, store_note = _storing(args, exists, where)
     design_id = None
     if store and db is not None and actor is not None:
-        design_id = _store(db, actor, result, files, sample, params.perimeter, out_dir, where)
-        progress(
-            f"stored design {design_id} in {where}"
-            + ("" if sample is None else f" and attached it to sample {sample[1]}")
-        )
+        prediction = None
         if correction is not None:
-            from pmt_lab.records import record_prediction
-
             best = correction.history[correction.best_iteration]
-            record_prediction(
-                db,
-                actor,
-                design_id,
+            prediction = (
                 float(best["mean_deviation_pct"]),
                 {
                     "source": "design --correct",
@@ -312,6 +308,13 @@ def _run(
                     "resolution": str(args.morph_resolution),
                 },
             )
+        design_id = _store(
+            db, actor, result, files, sample, params.perimeter, out_dir, where, prediction
+        )
+        progress(
+            f"stored design {design_id} in {where}"
+            + ("" if sample is None else f" and attached it to sample {sample[1]}")
+        )
     elif store_note:
         progress(f"not stored: {store_note}")
     seconds = time.perf_counter() - start
