@@ -8,54 +8,49 @@ progress and logs go to stderr; with ``--json`` stdout holds exactly one JSON ob
 from __future__ import annotations
 
 import argparse
+import importlib
 import logging
 import sys
 from collections.abc import Callable, Sequence
 
 from pmt_lab import __version__
-from pmt_lab.commands import (
-    batches,
-    config_cmd,
-    db_cmd,
-    design_cmd,
-    devices,
-    dryrun_cmd,
-    evaluate_cmd,
-    measurements,
-    morph_cmd,
-    printer,
-    report,
-    runs,
-    samples,
-    sim,
-    status,
-    tui_cmd,
-)
 from pmt_lab.errors import PmtLabError
 
 logger = logging.getLogger(__name__)
 
 Handler = Callable[[argparse.Namespace], int]
 
-#: Command modules in the order their commands appear in ``--help``.
-COMMAND_MODULES = (
-    tui_cmd,
-    dryrun_cmd,
-    design_cmd,
-    morph_cmd,
-    evaluate_cmd,
-    status,
-    config_cmd,
-    db_cmd,
-    batches,
-    samples,
-    measurements,
-    runs,
-    report,
-    devices,
-    sim,
-    printer,
-)
+#: Every command, in the order of ``--help``: the module in :mod:`pmt_lab.commands` that
+#: registers it, and its line in the command list. Only the module of the command being run
+#: is imported (numpy, SQLAlchemy, Textual and pydantic cost 1-2 s of start-up together), so
+#: ``pmt-lab --help`` and ``--version`` never import one; tests/test_cli_startup.py checks that
+#: each line here is the help its module registers.
+COMMANDS: dict[str, tuple[str, str]] = {
+    "tui": ("tui_cmd", "the bench TUI (also `pmt-lab` with no arguments, in a terminal)"),
+    "dry-run": ("dryrun_cmd", "run the whole PMT protocol on simulated devices (virtual clock)"),
+    "design": ("design_cmd", "design the exposure bitmap and crease pattern for a target surface"),
+    "morph": ("morph_cmd", "forward model: the 3D shape a design's film takes after drying"),
+    "evaluate": (
+        "evaluate_cmd",
+        "scan-to-target deviation: registration, deviation map, edge shells",
+    ),
+    "status": ("status", "show the station's config, database and devices"),
+    "config": ("config_cmd", "show or create the station config"),
+    "db": ("db_cmd", "sample database schema"),
+    "batches": ("batches", "batches of parent film"),
+    "samples": ("samples", "specimens and their history"),
+    "measurements": ("measurements", "import hand-taken measurements"),
+    "runs": ("runs", "protocol runs: list, show, resume"),
+    "report": ("report", "Table 1, Table 2 and the deviation table from the database"),
+    "devices": ("devices", "check the configured instruments"),
+    "sim": ("sim", "run a device simulator on a pty or socket"),
+    "printer": ("printer", "printer jobs and calibration"),
+}
+
+
+def command_module(command: str) -> object:
+    """Import and return the module that registers ``command`` (a key of :data:`COMMANDS`)."""
+    return importlib.import_module(f"pmt_lab.commands.{COMMANDS[command][0]}")
 
 
 class _Parser(argparse.ArgumentParser):
@@ -67,8 +62,18 @@ class _Parser(argparse.ArgumentParser):
         raise SystemExit(2)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """Build the full argument parser with every sub-command registered."""
+def build_parser(command: str | None = None, *, every: bool = True) -> argparse.ArgumentParser:
+    """Build the argument parser.
+
+    Parameters
+    ----------
+    command
+        The command whose module registers its full parser (options, sub-actions, handler).
+    every
+        Register every command's full parser (``True``, the default) or only ``command``'s,
+        the others as bare entries of the command list (what :func:`main` does: a parser
+        for one command needs only that command's imports).
+    """
     parser = _Parser(
         prog="pmt-lab",
         description="Station software for Polymer Membrane Tensegrity fabrication.",
@@ -83,9 +88,29 @@ def build_parser() -> argparse.ArgumentParser:
         "-v", "--verbose", action="count", default=0, help="more log output on stderr (-vv: debug)"
     )
     subparsers = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for module in COMMAND_MODULES:
-        module.register(subparsers)
+    for name, (_module, help_text) in COMMANDS.items():
+        if every or name == command:
+            command_module(name).register(subparsers)  # type: ignore[attr-defined]
+        else:
+            subparsers.add_parser(name, help=help_text)
     return parser
+
+
+def _command_named(arguments: Sequence[str]) -> str | None:
+    """The command ``arguments`` name, if any: the first word that is not a top-level option
+    (``--config FILE`` or an abbreviation of it takes the word after it)."""
+    words = iter(arguments)
+    for word in words:
+        if word == "--":
+            return next(words, None)
+        if word.startswith("--") and "=" not in word:
+            if "--config".startswith(word):
+                next(words, None)
+            continue
+        if word.startswith("-"):
+            continue
+        return word
+    return None
 
 
 def _configure_logging(verbosity: int) -> None:
@@ -104,14 +129,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         Arguments without the program name; ``None`` reads ``sys.argv``.
     """
     arguments = list(sys.argv[1:] if argv is None else argv)
-    parser = build_parser()
-    args = parser.parse_args(arguments)
+    args = build_parser(_command_named(arguments), every=False).parse_args(arguments)
     _configure_logging(args.verbose)
     handler: Handler | None = getattr(args, "handler", None)
     if handler is None:
         # No sub-command: the TUI in a terminal; piped or scripted, the station's status.
-        command = "tui" if tui_cmd.interactive() else "status"
-        args = parser.parse_args([*arguments, command])
+        command = "tui" if sys.stdin.isatty() and sys.stdout.isatty() else "status"
+        args = build_parser(command, every=False).parse_args([*arguments, command])
         handler = args.handler
     try:
         return handler(args)

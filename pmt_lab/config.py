@@ -18,22 +18,28 @@ or the standard PostgreSQL password file.
 
 from __future__ import annotations
 
+import ast
+import functools
 import getpass
+import inspect
 import os
 import socket
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import platformdirs
 from pydantic import BaseModel, ConfigDict, Field, SecretStr, ValidationError, field_validator
 from pydantic_settings import BaseSettings, EnvSettingsSource, SettingsConfigDict
-from sqlalchemy.engine import URL, make_url
-from sqlalchemy.exc import ArgumentError
 
 from pmt_lab.errors import BadInputError
+
+if TYPE_CHECKING:
+    # SQLAlchemy is imported where a URL is parsed: it is a third of ``pmt-lab status``'s
+    # start-up, and the default database (a SQLite file) needs no parsing to be shown.
+    from sqlalchemy.engine import URL
 
 APP_NAME = "pmt-lab"
 ENV_PREFIX = "PMT_LAB_"
@@ -58,7 +64,10 @@ def _default_operator() -> str:
 
 
 class _Section(BaseModel):
-    model_config = ConfigDict(extra="forbid", use_attribute_docstrings=True)
+    # The docstrings under the fields are read by default_config_text, not by pydantic's
+    # use_attribute_docstrings: that parses this module once per class at import, a fifth of
+    # ``pmt-lab status``'s start-up.
+    model_config = ConfigDict(extra="forbid")
 
 
 class StationSection(_Section):
@@ -94,6 +103,9 @@ class DatabaseSection(_Section):
         if value in (None, ""):
             return None
         assert value is not None
+        from sqlalchemy.engine import make_url
+        from sqlalchemy.exc import ArgumentError
+
         try:
             make_url(value)
         except ArgumentError as exc:
@@ -211,7 +223,6 @@ class Settings(BaseSettings):
         env_prefix=ENV_PREFIX,
         env_nested_delimiter="__",
         extra="forbid",
-        use_attribute_docstrings=True,
     )
 
     station: StationSection = Field(default_factory=StationSection)
@@ -243,6 +254,8 @@ class Settings(BaseSettings):
 
     def database_url(self) -> URL:
         """Return the effective database URL, with the password from the environment."""
+        from sqlalchemy.engine import URL, make_url
+
         if self.database.url is None:
             path = self.database.data_dir / "pmt-lab.sqlite"
             return URL.create("sqlite", database=str(path))
@@ -250,6 +263,16 @@ class Settings(BaseSettings):
         if self.database.password is not None:
             url = url.set(password=self.database.password.get_secret_value())
         return url
+
+    def database_shown(self) -> str:
+        """The effective database URL as people may see it (password hidden).
+
+        The same text as ``database_url().render_as_string(hide_password=True)``; the default
+        SQLite file is written out without importing SQLAlchemy.
+        """
+        if self.database.url is None:
+            return f"sqlite:///{self.database.data_dir / 'pmt-lab.sqlite'}"
+        return self.database_url().render_as_string(hide_password=True)
 
 
 Source = Literal["default", "file", "env", "cli"]
@@ -416,6 +439,9 @@ def load_settings(
 def _url_has_password(url: object) -> bool:
     if not isinstance(url, str) or not url:
         return False
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import ArgumentError
+
     try:
         return make_url(url).password is not None
     except ArgumentError:
@@ -450,17 +476,47 @@ def default_config_text() -> str:
     for section_name, section_field in Settings.model_fields.items():
         annotation = section_field.annotation
         assert isinstance(annotation, type) and issubclass(annotation, BaseModel)
-        lines.append(f"# {section_field.description or ''}".rstrip())
+        lines.append(f"# {_field_doc(Settings, section_name)}".rstrip())
         lines.append(f"[{section_name}]")
         instance = Settings().model_dump(mode="json")[section_name]
-        for name, info in annotation.model_fields.items():
+        for name in annotation.model_fields:
             if name == "password":
                 continue
-            for doc_line in (info.description or "").splitlines():
+            for doc_line in _field_doc(annotation, name).splitlines():
                 lines.append(f"# {doc_line.strip()}")
             lines.append(f"# {name} = {_toml_value(instance[name])}")
         lines.append("")
     return "\n".join(lines)
+
+
+@functools.cache
+def _attribute_docs() -> dict[str, dict[str, str]]:
+    """The docstrings written under the fields of this module's classes: class → field → text."""
+    tree = ast.parse(Path(__file__).read_text(encoding="utf-8"))
+    docs: dict[str, dict[str, str]] = {}
+    for node in tree.body:
+        if not isinstance(node, ast.ClassDef):
+            continue
+        fields = docs.setdefault(node.name, {})
+        for field, after in zip(node.body, node.body[1:], strict=False):
+            if (
+                isinstance(field, ast.AnnAssign)
+                and isinstance(field.target, ast.Name)
+                and isinstance(after, ast.Expr)
+                and isinstance(after.value, ast.Constant)
+                and isinstance(after.value.value, str)
+            ):
+                fields[field.target.id] = inspect.cleandoc(after.value.value)
+    return docs
+
+
+def _field_doc(cls: type, name: str) -> str:
+    """The docstring under field ``name`` of ``cls`` or of the class it inherits it from."""
+    docs = _attribute_docs()
+    for klass in cls.__mro__:
+        if name in docs.get(klass.__name__, {}):
+            return docs[klass.__name__][name]
+    return ""
 
 
 def _toml_value(value: object) -> str:

@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-from pmt_lab.config import LoadedSettings, load_settings
-from pmt_lab.db import Database, open_database
-from pmt_lab.db.repository import Actor
+if TYPE_CHECKING:
+    # Imported where used: every command module imports this one, and the CLI imports only
+    # the module of the command it runs (``pmt-lab status`` must not load SQLAlchemy's ORM).
+    from pmt_lab.config import LoadedSettings
+    from pmt_lab.db import Database
+    from pmt_lab.db.repository import Actor
 
 
 def add_db_option(parser: argparse.ArgumentParser) -> None:
@@ -22,6 +26,8 @@ def add_json_option(parser: argparse.ArgumentParser) -> None:
 
 def load_from_args(args: argparse.Namespace) -> LoadedSettings:
     """Load the station config honouring ``--config`` and ``--db``."""
+    from pmt_lab.config import load_settings
+
     overrides = {"database.url": getattr(args, "db", None)}
     return load_settings(args.config, overrides)
 
@@ -33,6 +39,9 @@ def add_operator_option(parser: argparse.ArgumentParser) -> None:
 
 def open_db_from_args(args: argparse.Namespace) -> tuple[Database, Actor]:
     """Open (and migrate) the configured database; return it and who is acting."""
+    from pmt_lab.db import open_database
+    from pmt_lab.db.repository import Actor
+
     settings = load_from_args(args).settings
     db = open_database(settings)
     operator = getattr(args, "operator", None) or settings.station.operator

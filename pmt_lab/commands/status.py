@@ -32,7 +32,7 @@ def run(args: argparse.Namespace) -> int:
         "operator": settings.station.operator,
         "config_file": str(loaded.file),
         "config_file_exists": loaded.file_exists,
-        "database": settings.database_url().render_as_string(hide_password=True),
+        "database": settings.database_shown(),
         "devices": devices,
     }
     if args.json:
