@@ -52,7 +52,9 @@ def main() -> list[Row]:
         start = time.perf_counter()
         result = morph_design(folder, resolution=(1.2, 0.84), evaluate=False)
         solve_seconds = time.perf_counter() - start
-        materials = FilmMaterials(result.report.rod_ratio, result.report.membrane_ratio)
+        materials = FilmMaterials(
+            rod_ratio=result.report.rod_ratio, membrane_ratio=result.report.membrane_ratio
+        )
     model = FilmModel(FilmMesh(result.flat, result.faces, result.rod), materials)
     x = result.vertices
     asm = model.assembler

@@ -148,6 +148,7 @@ def run(args: argparse.Namespace) -> int:
         },
         "resolution": args.resolution,
         "linear_solver": rep.linear_solver,
+        "material_model": rep.material,
         "source": args.source,
         "files": files,
         "seconds": time.perf_counter() - start,

@@ -237,6 +237,18 @@ def _versions() -> dict[str, str]:
     return versions
 
 
+def _material_record(material: Any, ratios: Any) -> dict[str, Any]:
+    """The forward model's material assumptions as design.json keeps them: the given
+    model (default: the paper's) with the design's shrink ratios."""
+    from pmt_lab.morph.material import MaterialModel
+
+    model = material if material is not None else MaterialModel()
+    record: dict[str, Any] = model.with_values(
+        rod_ratio=ratios.rod, membrane_ratio=ratios.membrane, swelling=ratios.swelling
+    ).record()
+    return record
+
+
 def report_dict(design: Design, files: dict[str, str | None]) -> dict[str, Any]:
     """Everything about a design as a JSON-ready dict (the content of design.json)."""
     params = design.parameters
@@ -284,6 +296,7 @@ def report_dict(design: Design, files: dict[str, str | None]) -> dict[str, Any]:
         "perimeter_method": design.perimeter_method,
         "perimeter_fallback": design.perimeter_fallback,
         "shrink_ratios": ratios.to_dict(),
+        "material_model": _material_record(params.material, ratios),
         "printer": design.grid.to_dict(),
         "tessellation": {
             "vertices": len(tess.vertices),

@@ -29,7 +29,7 @@ import logging
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 
@@ -38,6 +38,9 @@ from pmt_lab.design.frames import ShrinkRatios, design_to_lcd, pattern_ratio
 from pmt_lab.design.materials import Materials, Perimeter, Placement, assign, check_solved
 from pmt_lab.design.printer import DEFAULT_PRINTER, PrinterGrid, printer_grid
 from pmt_lab.design.raster import EndMode, RasterOptions, RasterResult, rasterise
+
+if TYPE_CHECKING:
+    from pmt_lab.morph.material import MaterialModel
 from pmt_lab.design.solver import SolveResult, SolverOptions, solve
 from pmt_lab.design.targets import Target
 from pmt_lab.design.tessellation import Tessellation, TessellationParameters
@@ -96,6 +99,11 @@ class DesignParameters:
         Full perimeter: ``solve`` (split boundary tucks held flat by the solve; an
         error when that gives no valid design), ``construction`` (no boundary stars)
         or ``auto`` (solve, falling back to construction, the reason recorded).
+    material
+        The forward model's material assumptions
+        (:class:`~pmt_lab.morph.material.MaterialModel`), recorded in design.json for
+        every morph of the design; None: the paper's. Its ratios are replaced by
+        ``ratios`` when recorded.
     """
 
     perimeter: Perimeter = "none"
@@ -113,6 +121,7 @@ class DesignParameters:
     truncate: float = 0.0
     twist_deg: float = 0.0
     full_method: FullMethod = "auto"
+    material: MaterialModel | None = None
 
     def __post_init__(self) -> None:
         if self.full_method not in FULL_METHODS:

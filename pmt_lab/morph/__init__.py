@@ -28,12 +28,13 @@ from numpy.typing import ArrayLike, NDArray
 from shapely.geometry import MultiPolygon, Polygon
 
 from pmt_lab.errors import BadInputError, WorkFailedError
+from pmt_lab.morph.material import (
+    PAPER_MODEL,
+    MaterialModel,
+    material_from_record,
+)
 from pmt_lab.morph.mesh import FilmMesh, bitmap_regions, conforming_mesh, polyline_rods
 from pmt_lab.morph.solver import (
-    PAPER_MEMBRANE_RATIO,
-    PAPER_ROD_RATIO,
-    PAPER_SWELLING,
-    PAPER_THICKNESS,
     FilmMaterials,
     FilmModel,
     SolveReport,
@@ -53,6 +54,7 @@ SEED_FRACTION = 0.05
 
 __all__ = [
     "FilmMaterials",
+    "MaterialModel",
     "MorphReport",
     "MorphResult",
     "SolverOptions",
@@ -120,6 +122,9 @@ class MorphReport:
         that check's (wall, CPU) seconds, which ``seconds`` includes.
     linear_solver
         Factorisation the Newton steps used: ``cholmod`` or ``superlu``.
+    material
+        The material model used (:meth:`MaterialModel.record`: every assumption, with
+        its ``source``).
     """
 
     energy: float
@@ -145,6 +150,7 @@ class MorphReport:
     max_deviation_pct: float | None = None
     check_move_mm: float | None = None
     linear_solver: str = ""
+    material: dict[str, Any] = field(default_factory=dict)
     extra: dict[str, Any] = field(default_factory=dict)
 
     def as_dict(self) -> dict[str, Any]:
@@ -205,7 +211,7 @@ def _polygon(points: ArrayLike) -> Polygon:
 def _run(
     film: Polygon | MultiPolygon,
     rods: MultiPolygon,
-    materials: FilmMaterials,
+    materials: MaterialModel,
     resolution: Resolution,
     seed: Callable[[FilmMesh], NDArray[np.float64]],
     options: SolverOptions | None,
@@ -233,7 +239,7 @@ def _clip(rods: MultiPolygon, film: Polygon | MultiPolygon) -> MultiPolygon:
 
 
 def _report(
-    mesh: FilmMesh, solved: SolveReport, materials: FilmMaterials, seconds: float
+    mesh: FilmMesh, solved: SolveReport, materials: MaterialModel, seconds: float
 ) -> MorphReport:
     return MorphReport(
         energy=solved.energy,
@@ -256,6 +262,7 @@ def _report(
         unrecovered_segments=mesh.unrecovered,
         check_move_mm=solved.check_move,
         linear_solver=solved.linear_solver,
+        material=materials.record(),
         extra={"check_seconds": list(solved.check_seconds)}
         if solved.check_move is not None
         else {},
@@ -266,10 +273,11 @@ def morph_bitmap(
     bitmap: ArrayLike,
     pixel_pitch_mm: float,
     *,
-    rod_ratio: float = PAPER_ROD_RATIO,
-    membrane_ratio: float = PAPER_MEMBRANE_RATIO,
-    thickness_mm: float = PAPER_THICKNESS,
-    swelling: float = PAPER_SWELLING,
+    rod_ratio: float | None = None,
+    membrane_ratio: float | None = None,
+    thickness_mm: float | None = None,
+    swelling: float | None = None,
+    material: MaterialModel | None = None,
     resolution: Resolution = "coarse",
     outline_mm: ArrayLike | None = None,
     margin_mm: float = 1.0,
@@ -288,12 +296,16 @@ def morph_bitmap(
     pixel_pitch_mm
         Pixel pitch, mm.
     rod_ratio, membrane_ratio
-        ``r`` and ``s`` (paper: 0.963, 0.644).
+        ``r`` and ``s`` (default: the material model's; paper 0.963, 0.644).
     thickness_mm
-        Parent film thickness, mm (paper: 0.33); rest thickness is
-        ``thickness * swelling * ratio`` per material.
+        Parent film thickness, mm (default: the material model's; paper 0.33); rest
+        thickness is ``thickness * swelling * ratio`` per material.
     swelling
-        Swollen / parent length (paper: 1.70).
+        Swollen / parent length (default: the material model's; paper 1.70).
+    material
+        Everything else the model assumes (moduli, effective rod width, membrane
+        relaxation, rod rest curvature); default: the paper's values. The four
+        arguments above, when given, replace its fields.
     resolution
         ``coarse`` (1.6 mm edges), ``fine`` (1.0 mm) or a membrane edge length, mm.
     outline_mm : (k, 2) float, optional
@@ -332,7 +344,13 @@ def morph_bitmap(
         if file_transform not in transforms:
             raise BadInputError(f"unknown file_transform {file_transform!r}")
         image = transforms[file_transform]
-    materials = FilmMaterials(rod_ratio, membrane_ratio, thickness_mm, swelling)
+    materials = _with_process(
+        material or PAPER_MODEL,
+        rod_ratio=rod_ratio,
+        membrane_ratio=membrane_ratio,
+        thickness=thickness_mm,
+        swelling=swelling,
+    )
     if progress:
         progress("vectorising the bitmap")
     rods = bitmap_regions(image, pixel_pitch_mm)
@@ -362,8 +380,9 @@ def morph_design(
     *,
     resolution: Resolution = "coarse",
     source: Literal["bitmap", "crease"] = "bitmap",
-    thickness_mm: float = PAPER_THICKNESS,
+    thickness_mm: float | None = None,
     swelling: float | None = None,
+    material: MaterialModel | None = None,
     evaluate: bool = True,
     options: SolverOptions | None = None,
     progress: Progress | None = None,
@@ -381,7 +400,11 @@ def morph_design(
         from the FOLD's rod edges buffered by the design's rod width (partial-perimeter
         pieces over their rod fraction from the segment corners).
     thickness_mm, swelling
-        Parent thickness (mm) and swelling ratio (default: the design's).
+        Parent thickness (mm; default: the material model's) and swelling ratio
+        (default: the design's).
+    material
+        The material model (default: the one design.json records, else the paper's);
+        the design's shrink ratios replace its ratios.
     evaluate
         Compute the deviation from the design's target (evaluation metric).
     options, progress
@@ -398,11 +421,19 @@ def morph_design(
 
     design = load_design(design_dir)
     ratios = design.report["shrink_ratios"]
-    materials = FilmMaterials(
-        design.rod_ratio,
-        design.membrane_ratio,
-        thickness_mm,
-        float(swelling if swelling is not None else ratios.get("swelling", PAPER_SWELLING)),
+    if material is None:
+        recorded = design.report.get("material_model")
+        material = (
+            PAPER_MODEL
+            if recorded is None
+            else material_from_record(recorded, f"{design.path}/design.json material_model")
+        )
+    materials = _with_process(
+        material,
+        rod_ratio=design.rod_ratio,
+        membrane_ratio=design.membrane_ratio,
+        thickness=thickness_mm,
+        swelling=swelling if swelling is not None else ratios.get("swelling"),
     )
     outline = _polygon(design.outline()).buffer(0)
     if design.report.get("parameters", {}).get("perimeter") == "full":
@@ -441,6 +472,12 @@ def morph_design(
             report.max_deviation_pct = float(ev.stats.max_pct)
             report.extra["evaluation"] = ev
     return result
+
+
+def _with_process(material: MaterialModel, **values: float | None) -> MaterialModel:
+    """``material`` with the given (not None) process values replaced, validated."""
+    given = {k: float(v) for k, v in values.items() if v is not None}
+    return material.with_values(**given) if given else material
 
 
 def design_target(report: dict[str, Any]) -> Any:

@@ -29,6 +29,7 @@ from threadpoolctl import threadpool_limits
 from pmt_lab.errors import WorkFailedError
 from pmt_lab.morph import energy as en
 from pmt_lab.morph.linear import SymmetricSystem
+from pmt_lab.morph.material import MaterialModel
 from pmt_lab.morph.mesh import (
     FilmMesh,
     FloatArray,
@@ -42,51 +43,8 @@ logger = logging.getLogger(__name__)
 
 Progress = Callable[[str], None]
 
-#: Paper values (Table 2): linear ratios after drying, rods and membrane.
-PAPER_ROD_RATIO = 0.963
-PAPER_MEMBRANE_RATIO = 0.644
-#: Parent-film thickness (measured 0.33 ± 0.02 mm) and swelling ratio (1.70).
-PAPER_THICKNESS = 0.33
-PAPER_SWELLING = 1.70
-
-
-@dataclass(frozen=True)
-class FilmMaterials:
-    """Process and material parameters (paper defaults).
-
-    Attributes
-    ----------
-    rod_ratio, membrane_ratio
-        ``r`` and ``s``: dried / swollen length of exposed and unexposed film.
-    thickness
-        Parent (dry, unswollen) film thickness, mm. Each material's rest thickness is
-        ``thickness * swelling * ratio`` (isotropic swelling and shrinkage).
-    swelling
-        Swollen / parent length.
-    rod_modulus, membrane_modulus
-        Young's moduli, MPa.
-    """
-
-    rod_ratio: float = PAPER_ROD_RATIO
-    membrane_ratio: float = PAPER_MEMBRANE_RATIO
-    thickness: float = PAPER_THICKNESS
-    swelling: float = PAPER_SWELLING
-    rod_modulus: float = en.ROD_MODULUS
-    membrane_modulus: float = en.MEMBRANE_MODULUS
-
-    def __post_init__(self) -> None:
-        from pmt_lab.errors import BadInputError
-
-        for name in ("rod_ratio", "membrane_ratio"):
-            v = getattr(self, name)
-            if not 0.1 <= v <= 1.5:
-                raise BadInputError(f"{name} must be in [0.1, 1.5], got {v}")
-        if not 0.01 <= self.thickness <= 5.0:
-            raise BadInputError(f"thickness must be in [0.01, 5] mm, got {self.thickness}")
-        if not 1.0 <= self.swelling <= 5.0:
-            raise BadInputError(f"swelling must be in [1, 5], got {self.swelling}")
-        if self.rod_modulus <= 0 or self.membrane_modulus <= 0:
-            raise BadInputError("moduli must be > 0 MPa")
+#: Kept for callers of the old names: the material model owns the paper values.
+FilmMaterials = MaterialModel
 
 
 @dataclass
@@ -219,6 +177,20 @@ def rod_fibres(mesh: FilmMesh) -> tuple[IntArray, FloatArray]:
     return rod_faces[fibre], d / np.linalg.norm(d, axis=1)[:, None]
 
 
+def _hinge_arm(
+    flat: FloatArray, faces: IntArray, hinge: IntArray, hinge_faces: IntArray
+) -> FloatArray:
+    """Distance between the two faces' centroids across each hinge, measured
+    perpendicular to the hinge edge in the flat film, mm, shape (e,): a curvature
+    ``κ`` across the hinge bends it by ``θ ≈ κ ·`` this arm."""
+    p = flat[faces]
+    d1, d2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
+    area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    length = np.linalg.norm(flat[hinge[:, 1]] - flat[hinge[:, 0]], axis=1)
+    # each wing's centroid lies a third of its altitude 2A/|e| from the edge
+    return np.asarray(2.0 * (area[hinge_faces[:, 0]] + area[hinge_faces[:, 1]]) / (3.0 * length))
+
+
 class FilmModel:
     """A patterned film: mesh, materials, and its energy at a shrinkage level.
 
@@ -227,21 +199,34 @@ class FilmModel:
     mesh
         Conforming flat mesh (swollen frame, mm).
     materials
-        Ratios, thickness, moduli.
+        Ratios, thickness, moduli and effective parameters
+        (:class:`~pmt_lab.morph.material.MaterialModel`; default: the paper's).
     """
 
-    def __init__(self, mesh: FilmMesh, materials: FilmMaterials | None = None) -> None:
+    def __init__(self, mesh: FilmMesh, materials: MaterialModel | None = None) -> None:
         self.mesh = mesh
-        self.materials = m = materials or FilmMaterials()
+        self.materials = m = materials or MaterialModel()
         self.hinge, self.hinge_faces = hinges(mesh.faces)
         self.fibre_faces, self.fibre_direction = rod_fibres(mesh)
         self.fibre_triangles = mesh.faces[self.fibre_faces]
-        self.modulus = np.where(mesh.rod, m.rod_modulus, m.membrane_modulus)
+        rod_modulus = m.rod_modulus * m.rod_width_factor
+        # bending sees the membrane's modulus, stretching its relaxed prestress
+        self.bending_modulus = np.where(mesh.rod, rod_modulus, m.membrane_modulus)
+        self.modulus = np.where(mesh.rod, rod_modulus, m.membrane_modulus * m.membrane_relaxation)
         # fibre triangles carry the rod modulus along the rod, a fraction across it
         self.modulus[self.fibre_faces] *= ROD_TRANSVERSE_FRACTION
+        self.bending_modulus[self.fibre_faces] *= ROD_TRANSVERSE_FRACTION
         self.fibre_modulus = np.full(
-            len(self.fibre_faces), (1.0 - ROD_TRANSVERSE_FRACTION) * m.rod_modulus
+            len(self.fibre_faces), (1.0 - ROD_TRANSVERSE_FRACTION) * rod_modulus
         )
+        # through-thickness bias: rest angles on the hinges between two rod triangles
+        both_rod = mesh.rod[self.hinge_faces].all(axis=1)
+        self.bias_hinges = (
+            np.flatnonzero(both_rod) if m.rod_rest_curvature != 0.0 else np.zeros(0, np.int64)
+        )
+        self._bias_arm = _hinge_arm(mesh.vertices, mesh.faces, self.hinge, self.hinge_faces)[
+            self.bias_hinges
+        ]
         self.final_ratio = np.where(mesh.rod, m.rod_ratio, m.membrane_ratio)
         self.assembler = en.Assembler(len(mesh.vertices), [mesh.faces, self.hinge])
         self.boundary = np.unique(boundary_edges(mesh.faces))
@@ -259,7 +244,7 @@ class FilmModel:
         self.rest = en.stretch_rest(
             self.mesh.vertices, self.mesh.faces, ratio, thickness, self.modulus
         )
-        plate = en.plate_stiffness(self.modulus, thickness)
+        plate = en.plate_stiffness(self.bending_modulus, thickness)
         self.stiffness = en.hinge_stiffness(
             self.mesh.vertices, self.mesh.faces, self.hinge, self.hinge_faces, plate
         )
@@ -273,6 +258,26 @@ class FilmModel:
             thickness[f],
             self.fibre_modulus,
         )
+        # rest angle of a rest curvature: curvature times the centroid-to-centroid
+        # distance across the hinge, both in the rest (shrunk) frame; the hinge angle is
+        # negative where the film curls toward +z
+        b = self.bias_hinges
+        self.rest_angle = -t * m.rod_rest_curvature * ratio[self.hinge_faces[b, 0]] * self._bias_arm
+
+    def _bias(
+        self, x: FloatArray, hessian: bool
+    ) -> tuple[float, FloatArray | None, FloatArray | None]:
+        """The rest-angle part of the rod hinges: ``Σ k (θ − θ0)² − Σ k θ²`` over the
+        bias hinges, i.e. ``Σ k (θ0² − 2 θ0 θ)``, with per-hinge gradient and Hessian."""
+        b = self.bias_hinges
+        if len(b) == 0:
+            return 0.0, None, None
+        k = self.stiffness[b]
+        theta0 = self.rest_angle
+        theta, grad, hess = en.dihedral_derivatives(x, self.hinge[b], hessian)
+        energy = float(np.sum(k * (theta0**2 - 2.0 * theta0 * theta)))
+        w = -2.0 * k * theta0
+        return energy, w[:, None] * grad, None if hess is None else w[:, None, None] * hess
 
     def energy(self, x: FloatArray) -> float:
         """Total energy at positions ``x`` (n, 3), N·mm."""
@@ -280,7 +285,12 @@ class FilmModel:
         e2, _, _ = en.bend_energy(x, self.hinge, self.stiffness, hessian=False, grad_needed=False)
         e3, _, _ = en.gauss_energy(x, self.mesh.faces, self.gauss, hessian=False, grad_needed=False)
         e4, _, _ = en.fibre_energy(x, self.fibre_triangles, self.fibre, False)
-        return e1 + e2 + e3 + e4
+        e5 = 0.0
+        if len(self.bias_hinges):
+            theta = en.dihedral(x, self.hinge[self.bias_hinges])
+            k, theta0 = self.stiffness[self.bias_hinges], self.rest_angle
+            e5 = float(np.sum(k * (theta0**2 - 2.0 * theta0 * theta)))
+        return e1 + e2 + e3 + e4 + e5
 
     def element_derivatives(
         self, x: FloatArray, hessian: bool = True
@@ -291,14 +301,19 @@ class FilmModel:
         e2, g2, h2 = en.bend_energy(x, self.hinge, self.stiffness, hessian=hessian)
         e3, g3, h3 = en.gauss_energy(x, self.mesh.faces, self.gauss, hessian=hessian)
         e4, g4, h4 = en.fibre_energy(x, self.fibre_triangles, self.fibre, hessian)
+        e5, g5, h5 = self._bias(x, hessian)
         g1 += g3
         g1[self.fibre_faces] += g4
+        if g5 is not None:
+            g2[self.bias_hinges] += g5
         if not hessian:
-            return e1 + e2 + e3 + e4, [g1, g2], []
+            return e1 + e2 + e3 + e4 + e5, [g1, g2], []
         assert h1 is not None and h2 is not None and h3 is not None and h4 is not None
         h1 += h3
         h1[self.fibre_faces] += h4
-        return e1 + e2 + e3 + e4, [g1, g2], [h1, h2]
+        if h5 is not None:
+            h2[self.bias_hinges] += h5
+        return e1 + e2 + e3 + e4 + e5, [g1, g2], [h1, h2]
 
     def gradient(self, x: FloatArray) -> tuple[float, FloatArray]:
         """Energy and gradient (3n,)."""
