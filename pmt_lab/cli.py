@@ -45,6 +45,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "devices": ("devices", "check the configured instruments"),
     "sim": ("sim", "run a device simulator on a pty or socket"),
     "printer": ("printer", "printer jobs and calibration"),
+    "notify": ("notify_cmd", "notifications when the bench needs a person"),
 }
 
 

@@ -216,6 +216,41 @@ class RadiometerSection(DeviceSection):
     """Correction wavelength in nm (the lamp's), 200 to 1100."""
 
 
+class NotifySection(_Section):
+    """Who is told when the bench needs a person (apprise URLs: e-mail, Matrix, ntfy, …)."""
+
+    urls: list[str] = Field(default_factory=list)
+    """Apprise URLs to notify, e.g. ``ntfys://lab-bench-1`` or ``mailtos://user:pass@host``;
+    empty: no notifications. They carry credentials: ``config show`` and logs redact them."""
+
+    prompt_idle: float = Field(default=300.0, ge=0.0, le=86400.0)
+    """A prompt is sent only when nobody has answered one for this long, in s (the person
+    at the bench needs no message), 0 to 86 400."""
+
+    retries: int = Field(default=5, ge=0, le=50)
+    """How often a failed notification is tried again before it is given up, 0 to 50."""
+
+    retry_delay: float = Field(default=5.0, gt=0.0, le=600.0)
+    """Wait in s before the first retry; it doubles with each retry, above 0 and at most
+    600."""
+
+    retry_max_delay: float = Field(default=300.0, gt=0.0, le=3600.0)
+    """Longest wait between retries in s, above 0 and at most 3600."""
+
+    drain: float = Field(default=10.0, ge=0.0, le=600.0)
+    """How long in s a program that ends waits for notifications still being sent, 0 to
+    600."""
+
+
+#: Dotted config fields whose values are secrets: never shown, never logged.
+SECRET_FIELDS = frozenset({"database.password", "notify.urls"})
+
+
+def is_secret(name: str) -> bool:
+    """Whether the dotted field ``name`` (or a list item of it) holds a secret."""
+    return any(name == field or name.startswith(f"{field}.") for field in SECRET_FIELDS)
+
+
 class Settings(BaseSettings):
     """The whole station config. Every field has a default, so an empty file is valid."""
 
@@ -245,6 +280,9 @@ class Settings(BaseSettings):
 
     caliper: CaliperSection = Field(default_factory=CaliperSection)
     """Caliper readout."""
+
+    notify: NotifySection = Field(default_factory=NotifySection)
+    """Notifications when the bench needs a person."""
 
     @classmethod
     def settings_customise_sources(cls, settings_cls, init_settings, *args, **kwargs):  # type: ignore[no-untyped-def]
@@ -369,7 +407,7 @@ def _describe_error(
         if error["type"] == "extra_forbidden":
             lines.append(f"{origin}: unknown field {name!r}")
             continue
-        shown = "<redacted>" if name.endswith("password") else repr(value)
+        shown = "<redacted>" if is_secret(name) else repr(value)
         lines.append(f"{origin}: field {name} = {shown}: {error['msg']}{_field_constraints(loc)}")
     return "invalid config:\n  " + "\n  ".join(lines)
 
@@ -458,6 +496,10 @@ def effective_values(loaded: LoadedSettings) -> list[tuple[str, str, str]]:
             shown = "<set>" if value is not None else "<not set>"
         elif name == "database.url":
             shown = settings.database_url().render_as_string(hide_password=True)
+        elif name == "notify.urls":
+            from pmt_lab.notify import redact_url
+
+            shown = ", ".join(redact_url(url) for url in value)
         else:
             shown = "" if value is None else str(value)
         rows.append((name, shown, loaded.origins.get(name, "default")))

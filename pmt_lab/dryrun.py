@@ -42,6 +42,7 @@ from pmt_lab.db.repository import (
 from pmt_lab.drivers.printer.calibration import calibration_pattern
 from pmt_lab.drivers.printer.profiles import get_profile
 from pmt_lab.errors import BadInputError
+from pmt_lab.notify import database_recorder, notifier_from_settings, sample_label, watch_run
 from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
 from pmt_lab.protocols.operator import MeasurementRequest, Request, ScriptedOperator
 from pmt_lab.protocols.pmt import PMT_PROTOCOL, PROTOCOLS, MeasureStep, PMTParameters
@@ -400,7 +401,15 @@ async def run_dry(
             run.listeners.append(listener)
         if on_start is not None:
             on_start(station, run)
-        status = await run.execute()
+        notifier = notifier_from_settings(settings.notify, database_recorder(db, actor, clock.now))
+        if notifier is not None:
+            label = await asyncio.to_thread(sample_label, db, run.run_id)
+            watch_run(run, notifier, label, prompt_idle=settings.notify.prompt_idle)
+        try:
+            status = await run.execute()
+        finally:
+            if notifier is not None:
+                await asyncio.to_thread(notifier.close, settings.notify.drain)
     return summarise(db, run.run_id, status, time.perf_counter() - start, what)
 
 

@@ -38,6 +38,7 @@ from pmt_lab.protocols.operator import (
     MeasurementRequest,
     Operator,
     OperatorDeclined,
+    Request,
     TextRequest,
 )
 from pmt_lab.protocols.recorder import (
@@ -197,7 +198,7 @@ class StepContext:
         **updates: Any,
     ) -> float:
         """Ask the operator for a reading and record it (with ``updates``) at once."""
-        value = await self.ask(self.operator.measure(request))
+        value = await self.ask(self.operator.measure(request), request)
         await self.record(
             MeasurementRecord(
                 table1_step, request.quantity, value, request.unit, request.region, instrument
@@ -209,25 +210,33 @@ class StepContext:
 
     async def confirm(self, key: str, text: str) -> None:
         """Ask the operator to confirm, and record that they did."""
-        await self.ask(self.operator.confirm(Confirmation(key, text)))
+        request = Confirmation(key, text)
+        await self.ask(self.operator.confirm(request), request)
         await self.event("operator.confirmed", key=key)
 
     async def choose(self, key: str, text: str, options: Sequence[str]) -> str:
         """Ask the operator to choose, and record the choice."""
-        answer = await self.ask(self.operator.choose(Choice(key, text, tuple(options))))
+        request = Choice(key, text, tuple(options))
+        answer = await self.ask(self.operator.choose(request), request)
         await self.event("operator.chose", key=key, choice=answer)
         return answer
 
     async def enter_text(self, key: str, text: str) -> str:
         """Ask for a short text (a reason), and record it."""
-        answer = await self.ask(self.operator.enter_text(TextRequest(key, text)))
+        request = TextRequest(key, text)
+        answer = await self.ask(self.operator.enter_text(request), request)
         await self.event("operator.entered", key=key, text=answer)
         return answer
 
-    async def ask(self, request: Awaitable[T]) -> T:
-        """Await an operator answer; honours pause before and after."""
+    async def ask(self, request: Awaitable[T], about: Request | None = None) -> T:
+        """Await an operator answer; honours pause before and after.
+
+        ``about`` is the request being asked: listeners hear its key and text with the
+        ``prompt`` event (a notifier tells the technician what the bench is waiting for).
+        """
         await self._run.pause_point()
-        self._run.emit("prompt", self.step.name)
+        details = {} if about is None else {"key": about.key, "text": about.text}
+        self._run.emit("prompt", self.step.name, **details)
         answer = await request
         await self._run.pause_point()
         return answer

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import datetime as dt
 import logging
 import sys
 from collections.abc import AsyncIterator
@@ -172,11 +173,26 @@ def run(args: argparse.Namespace) -> int:
     context = build_context(
         settings, db, operator, simulated=simulated, speed=float(getattr(args, "speed", 1.0))
     )
+    notifier = station_notifier(settings, db, operator)
+    context.notifier, context.prompt_idle = notifier, settings.notify.prompt_idle
     try:
         PmtLabApp(context).run()
     finally:
+        if notifier is not None:
+            notifier.close(settings.notify.drain)
         db.dispose()
     return 0
+
+
+def station_notifier(settings: Settings, db: Database, operator: str) -> Any:
+    """The notifier for ``notify.urls`` (``None`` without any); its retry records go to
+    the run's audit log."""
+    from pmt_lab.notify import database_recorder, notifier_from_settings
+
+    actor = Actor(operator=operator, station=settings.station.name)
+    return notifier_from_settings(
+        settings.notify, database_recorder(db, actor, lambda: dt.datetime.now(dt.UTC))
+    )
 
 
 def interactive() -> bool:

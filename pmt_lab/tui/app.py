@@ -24,6 +24,7 @@ from textual.binding import Binding, BindingType
 from textual.reactive import reactive
 
 from pmt_lab.db.models import Design, Run, Sample
+from pmt_lab.notify import watch_run
 from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
 from pmt_lab.protocols.operator import Confirmation
 from pmt_lab.protocols.pmt import PROTOCOLS
@@ -309,6 +310,10 @@ class PmtLabApp(App[None]):
         self.active_run = run
         self.model = RunModel.of(run, self._sample_label(run.run_id))
         run.listeners.append(self._listen)
+        if self.context.notifier is not None:
+            watch_run(
+                run, self.context.notifier, self.model.sample, prompt_idle=self.context.prompt_idle
+            )
         self.run_revision += 1
         self._execute(run)
 

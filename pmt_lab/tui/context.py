@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Protocol
 
 from pmt_lab.db import Database
 from pmt_lab.db.repository import Actor
+from pmt_lab.notify import Notifier
 from pmt_lab.protocols.engine import ProtocolDefinition
 from pmt_lab.protocols.operator import Confirmation, TextRequest
 from pmt_lab.protocols.pmt import PMT_PROTOCOL, PMTParameters
@@ -83,6 +84,10 @@ class StationContext:
         Clock speeds the fast-forward key cycles through (simulated clocks only).
     protocol
         The protocol new runs follow (the PMT protocol).
+    notifier
+        Tells the technician when a run needs them (``notify.urls``), or ``None``.
+    prompt_idle
+        A prompt is notified only when no prompt was answered for this long, s.
     """
 
     db: Database
@@ -95,3 +100,5 @@ class StationContext:
     caliper: Callable[[Station], CaliperReader | None] | None = None
     speeds: tuple[float, ...] = ()
     protocol: ProtocolDefinition = PMT_PROTOCOL
+    notifier: Notifier | None = None
+    prompt_idle: float = 300.0
