@@ -11,17 +11,44 @@ lamp): mW/cm² = 1000 · W / cm². Dose = irradiance × time (20 mW/cm² × 300 
 from __future__ import annotations
 
 import logging
+import math
 from dataclasses import dataclass
 
 from pmt_lab.drivers.device import AsyncDevice
 from pmt_lab.drivers.errors import GARBLED, RadiometerError, TransportError
 from pmt_lab.drivers.scpi import Identity, ScpiDevice
 from pmt_lab.drivers.transport import Transport
+from pmt_lab.errors import BadInputError
 
 logger = logging.getLogger(__name__)
 
 USB_VID = 0x1313
 MODELS = ("PM100", "PM101", "PM102", "PM103", "PM16", "PM400")
+
+
+MAX_SENSOR_AREA = 100.0
+"""Largest sensor aperture accepted, cm² (the largest PM-series heads are Ø 50 mm, ~20 cm²)."""
+WAVELENGTH_RANGE = (185.0, 25000.0)
+"""Correction wavelengths a PM100-family sensor can be set to, nm (UV photodiode to
+thermal head)."""
+
+
+def _check_range(
+    field: str, value: object, unit: str, low: float, high: float, *, low_open: bool = False
+) -> None:
+    """Raise `BadInputError` naming the field, the value and the allowed range."""
+    number = value if isinstance(value, int | float) and not isinstance(value, bool) else None
+    ok = (
+        number is not None
+        and math.isfinite(number)
+        and (low < number if low_open else low <= number)
+        and number <= high
+    )
+    if not ok:
+        bracket = "(" if low_open else "["
+        raise BadInputError(
+            f"radiometer: {field} = {value!r} {unit}: allowed {bracket}{low:g}, {high:g}] {unit}"
+        )
 
 
 @dataclass(frozen=True)
@@ -67,8 +94,9 @@ class ThorlabsPM100(AsyncDevice):
         name: str = "radiometer",
         timeout: float = 2.0,
     ) -> None:
-        if not sensor_area > 0:
-            raise ValueError(f"sensor_area = {sensor_area!r} cm²: must be > 0")
+        _check_range("sensor_area", sensor_area, "cm²", 0.0, MAX_SENSOR_AREA, low_open=True)
+        _check_range("wavelength", wavelength, "nm", *WAVELENGTH_RANGE)
+        _check_range("timeout", timeout, "s", 0.0, 600.0, low_open=True)
         self.scpi = ScpiDevice(transport, RadiometerError, name, timeout)
         self.name = name
         self.sensor_area = sensor_area

@@ -342,16 +342,13 @@ class StationEvaluator:
         return await asyncio.to_thread(self._evaluate, path)
 
     def _evaluate(self, path: str) -> dict[str, object]:
-        import trimesh
-
-        from pmt_lab.design.targets import BUILTIN_TARGETS, builtin_target
+        from pmt_lab.design.targets import BUILTIN_TARGETS, builtin_mesh
         from pmt_lab.evaluation import evaluate
         from pmt_lab.evaluation.maps import write_outputs
 
         target: Any = self.target
         if self.target in BUILTIN_TARGETS:
-            built = builtin_target(self.target)
-            target = trimesh.Trimesh(built.vertices, built.faces, process=False)
+            target = builtin_mesh(self.target)
         result = evaluate(path, target)
         with tempfile.TemporaryDirectory() as tmp:
             files = write_outputs(result, tmp)

@@ -16,6 +16,7 @@ and it never allocates more than the declared image sizes allow.
 
 from __future__ import annotations
 
+import logging
 import platform
 import struct
 from collections.abc import Sequence
@@ -28,7 +29,10 @@ from PIL import Image
 from pmt_lab import __version__
 from pmt_lab.drivers.errors import PrinterFileError
 from pmt_lab.drivers.printer.profiles import PrinterProfile
-from pmt_lab.drivers.printer.pw0 import count_pw0, decode_pw0, encode_pw0
+from pmt_lab.drivers.printer.pw0 import decode_pw0, encode_pw0, pw0_runs
+from pmt_lab.errors import BadInputError
+
+logger = logging.getLogger(__name__)
 
 MARK = b"ANYCUBIC"
 VERSIONS = (515, 516, 517)
@@ -110,6 +114,9 @@ class PhotonFile:
     addresses: dict[str, int]
     """FileMark table addresses by name (``header``, ``preview``, ``layerdef``…)."""
     data: bytes = field(repr=False)
+    warnings: list[str] = field(default_factory=list)
+    """What the reader overlooked where UVtools does too (bytes after a layer's image, a
+    cut final run, bytes after the last layer); each is also logged as a warning."""
 
     @property
     def pixel_pitch_x(self) -> float:
@@ -132,7 +139,9 @@ class PhotonFile:
 
     def layer_image(self, index: int) -> NDArray[np.uint8]:
         """Decode layer ``index`` to a (resolution_y, resolution_x) uint8 image."""
-        return decode_pw0(self.layer_rle(index), self.resolution_x, self.resolution_y)
+        return decode_pw0(
+            self.layer_rle(index), self.resolution_x, self.resolution_y, tolerant=True
+        )
 
 
 # --------------------------------------------------------------------------- writing
@@ -172,6 +181,71 @@ def _bounding_box_mm(layers: Sequence[PhotonLayer], profile: PrinterProfile) -> 
     )
 
 
+def stored_lit_pixels(image: NDArray[np.uint8]) -> int:
+    """Pixels of ``image`` that stay lit in PW0 (values 1–15 encode as code 0: dark)."""
+    return int(np.count_nonzero(np.asanyarray(image) >= 16))
+
+
+def needs_per_layer_settings(layers: Sequence[PhotonLayer], bottom_layers: int) -> bool:
+    """True when some layer's exposure, height or lift differs from what the HEADER and
+    EXTRA say for its kind (bottom layers: layer 0's values; normal layers: the first
+    normal layer's), so that the printer must read each LAYERDEF record."""
+
+    def key(layer: PhotonLayer) -> tuple[float, float, float, float]:
+        return (layer.exposure_time, layer.layer_height, layer.lift_height, layer.lift_speed)
+
+    bottom = [key(layer) for layer in layers[:bottom_layers]]
+    normal = [key(layer) for layer in layers[bottom_layers:]]
+    return len(set(bottom)) > 1 or len(set(normal)) > 1
+
+
+def _bad(message: str) -> BadInputError:
+    return BadInputError(f"printer job: {message}")
+
+
+def _check_number(name: str, value: object, low: float, high: float, unit: str) -> None:
+    ok = isinstance(value, int | float) and not isinstance(value, bool)
+    if not ok or not (low <= value <= high):  # type: ignore[operator]
+        raise _bad(f"{name} = {value!r} {unit}: allowed {low:g}–{high:g} {unit}")
+
+
+def _check_job(
+    profile: PrinterProfile,
+    layers: Sequence[PhotonLayer],
+    version: int,
+    retract_speed: float,
+    wait_before_cure: float,
+    bottom_layers: int,
+) -> None:
+    """Reject what the printer would not accept, naming field, value and allowed range."""
+    if version not in VERSIONS:
+        raise _bad(f"version = {version!r}: allowed {', '.join(map(str, VERSIONS))}")
+    if not layers:
+        raise _bad("layers: at least one layer is needed")
+    if len(layers) > MAX_LAYERS:
+        raise _bad(f"{len(layers)} layers: at most {MAX_LAYERS}")
+    if not isinstance(bottom_layers, int) or not 1 <= bottom_layers <= len(layers):
+        raise _bad(f"bottom_layers = {bottom_layers!r}: allowed 1–{len(layers)}")
+    _check_number("retract_speed", retract_speed, 0.1, 100.0, "mm/s")
+    _check_number("wait_before_cure", wait_before_cure, 0.0, 600.0, "s")
+    limits = profile.exposure_limits
+    for i, layer in enumerate(layers):
+        image = np.asanyarray(layer.image)
+        if image.shape != profile.shape or image.dtype != np.uint8:
+            raise _bad(
+                f"layer {i}: image {image.shape} {image.dtype}, expected {profile.shape} uint8 "
+                f"for {profile.key}"
+            )
+        _check_number(f"layer {i} layer_height", layer.layer_height, 0.001, 1.0, "mm")
+        _check_number(f"layer {i} lift_height", layer.lift_height, 0.0, profile.machine_z, "mm")
+        _check_number(f"layer {i} lift_speed", layer.lift_speed, 0.1, 100.0, "mm/s")
+        limits.check(profile.key, i, layer.exposure_time, bottom=i < bottom_layers)
+    if bottom_layers == len(layers):
+        # No normal layer: the HEADER's normal exposure is the last layer's (a one-layer
+        # job's only exposure), so it must also be a valid normal exposure.
+        limits.check(profile.key, len(layers) - 1, layers[-1].exposure_time, bottom=False)
+
+
 def write_photon(
     profile: PrinterProfile,
     layers: Sequence[PhotonLayer],
@@ -198,22 +272,22 @@ def write_photon(
         Rest time before each exposure in s.
     bottom_layers
         How many leading layers count as bottom layers (exposure of layer 0).
+
+    Raises
+    ------
+    BadInputError
+        An argument the printer would not accept (wrong image size or type, an exposure
+        outside the profile's :class:`~pmt_lab.drivers.printer.profiles.ExposureLimits`,
+        an unknown version, …); the message names the field, the value and the range.
     """
     version = profile.file_version if version is None else version
-    if version not in VERSIONS:
-        raise ValueError(f"version = {version}: allowed {VERSIONS}")
-    if not layers:
-        raise ValueError("layers: at least one layer is needed")
-    for i, layer in enumerate(layers):
-        if layer.image.shape != profile.shape or layer.image.dtype != np.uint8:
-            raise ValueError(
-                f"layer {i}: image {layer.image.shape} {layer.image.dtype}, expected "
-                f"{profile.shape} uint8"
-            )
-    first, normal = layers[0], layers[min(1, len(layers) - 1)]
+    _check_job(profile, layers, version, retract_speed, wait_before_cure, bottom_layers)
+    first = layers[0]
+    normal = layers[min(bottom_layers, len(layers) - 1)]  # first normal layer (or the last)
     encoded = [encode_pw0(layer.image) for layer in layers]
-    lit = [int(np.count_nonzero(layer.image)) for layer in layers]
+    lit = [stored_lit_pixels(layer.image) for layer in layers]
     print_time = int(round(sum(layer.exposure_time + wait_before_cure for layer in layers)))
+    per_layer = needs_per_layer_settings(layers, bottom_layers)
 
     mark_size = {515: 48, 516: 52, 517: 56}[version]
     out = bytearray(mark_size)
@@ -221,13 +295,13 @@ def write_photon(
     header = struct.pack(
         "<10f3I2f4s4I",
         profile.pixel_size_um,
-        first.layer_height,
+        normal.layer_height,
         normal.exposure_time,
         wait_before_cure,
         first.exposure_time,
         float(bottom_layers),
-        first.lift_height,
-        first.lift_speed,
+        normal.lift_height,  # the HEADER's lift is the normal layers' (bottom: EXTRA)
+        normal.lift_speed,
         retract_speed,
         0.0,  # volume in ml
         1,  # anti-aliasing
@@ -236,7 +310,9 @@ def write_photon(
         0.0,  # weight in g
         0.0,  # price
         b"$\0\0\0",
-        1,  # per-layer settings: the printer honours LAYERDEF exposure times
+        # Per-layer settings only when layers really differ: UVtools never sets the flag
+        # for Anycubic files by default (prints stopping after the first layer).
+        int(per_layer),
         print_time,
         0,  # transition layer count
         0,  # transition layer type
@@ -482,6 +558,7 @@ def _read(data: bytes, validate_layers: bool) -> PhotonFile:
         raise PrinterFileError(f"{count} layers do not fit table length {length}", "LAYERDEF")
     layers = []
     checked: dict[tuple[int, int], int] = {}
+    warnings: list[str] = []
     referenced = 0
     for i in range(count):
         rec = r.unpack("<II4fII", addresses["layerdef"] + 20 + 32 * i, "LAYERDEF")
@@ -504,13 +581,21 @@ def _read(data: bytes, validate_layers: bool) -> PhotonFile:
         if validate_layers:
             key = (address, size)
             if key not in checked:
-                checked[key] = count_pw0(data[address : address + size], res_x, res_y)
+                runs = pw0_runs(data[address : address + size], res_x, res_y, tolerant=True)
+                checked[key] = runs.lit
+                # UVtools' decoder accepts these too; a printer may not: say so.
+                warnings += [f"layer {i}: {problem}" for problem in runs.problems()]
             lit = checked[key]
             if lit != layer.non_zero_pixels:
                 raise PrinterFileError(
                     f"layer {i}: {lit} lit pixels, LAYERDEF says {layer.non_zero_pixels}", "PW0"
                 )
         layers.append(layer)
+    end = max(layer.data_address + layer.data_length for layer in layers)
+    if end < len(data) and end >= max(addresses.values()):
+        warnings.append(f"{len(data) - end} bytes after the last layer's data")
+    for warning in warnings:
+        logger.warning("[printer] job file: %s", warning)
 
     return PhotonFile(
         version=version,
@@ -535,4 +620,5 @@ def _read(data: bytes, validate_layers: bool) -> PhotonFile:
         layers=layers,
         addresses=addresses,
         data=data,
+        warnings=warnings,
     )

@@ -16,20 +16,40 @@ from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
 
-import numpy as np
 from numpy.typing import ArrayLike
 
 from pmt_lab.clock import Clock
 from pmt_lab.drivers.errors import PrinterError
-from pmt_lab.drivers.printer.anycubic import PhotonLayer, write_photon
+from pmt_lab.drivers.printer.anycubic import PhotonLayer, stored_lit_pixels, write_photon
 from pmt_lab.drivers.printer.delivery import DeliveryReceipt, deliver, sha256_hex
 from pmt_lab.drivers.printer.profiles import PrinterProfile
 from pmt_lab.drivers.printer.sl1 import write_sl1
+from pmt_lab.errors import BadInputError
 
 logger = logging.getLogger(__name__)
 
-MIN_EXPOSURE = 0.1
-MAX_EXPOSURE = 3600.0
+
+def check_exposure(profile: PrinterProfile, exposure_time: float) -> None:
+    """Check a one-layer job's exposure (s) against ``profile``'s limits.
+
+    The only layer is a bottom layer and its exposure is also the HEADER's normal
+    exposure, so both limits apply (for the shipped profiles: 1–120 s).
+
+    Raises
+    ------
+    BadInputError
+        Outside the limits; the message names the profile, the limits and their source.
+    """
+    limits = profile.exposure_limits
+    low = max(limits.min_exposure, limits.min_bottom_exposure)
+    high = min(limits.max_exposure, limits.max_bottom_exposure)
+    ok = isinstance(exposure_time, int | float) and not isinstance(exposure_time, bool)
+    if not ok or not low <= exposure_time <= high:
+        raise BadInputError(
+            f"exposure = {exposure_time!r} s is outside {low:g}–{high:g} s, what "
+            f"{profile.key} accepts for a one-layer job (its exposure is both the bottom "
+            f"and the normal exposure; limits from {limits.source})"
+        )
 
 
 @dataclass(frozen=True)
@@ -77,16 +97,13 @@ def build_job(
     design : (resolution_y, resolution_x) bool or uint8
         Bitmap as seen from above the LCD (white / True = expose).
     exposure_time
-        Exposure in s, 0.1–3600.
+        Exposure in s, within the profile's limits (:func:`check_exposure`).
     name
         File stem (letters, digits, ``-``, ``_``).
     file_format
         ``sl1`` for the interchange format; default the profile's native format.
     """
-    if not MIN_EXPOSURE <= exposure_time <= MAX_EXPOSURE:
-        raise ValueError(
-            f"exposure_time = {exposure_time!r} s: allowed {MIN_EXPOSURE}–{MAX_EXPOSURE} s"
-        )
+    check_exposure(profile, exposure_time)
     grid = profile.to_file_grid(design)
     fmt = file_format or profile.file_format
     if fmt == "sl1":
@@ -98,7 +115,7 @@ def build_job(
         data=data,
         sha256=sha256_hex(data),
         exposure_time=exposure_time,
-        lit_pixels=int(np.count_nonzero(grid)),
+        lit_pixels=stored_lit_pixels(grid),
         profile=profile,
     )
 

@@ -7,6 +7,15 @@ Mono SE (1620 × 2560 px over 82.62 × 130.56 mm). :func:`pitch_note` says so to
 Geometry: UVtools' PrusaSlicer printer profiles and ``AnycubicFile.cs`` (research/hardware.md
 §1.1, §1.3).
 
+Exposure limits (:class:`ExposureLimits`) belong to the profile: every shipped Anycubic
+profile takes them from UVtools' bundled PrusaSlicer printer profile of the same machine
+(``PrusaSlicer/printer/Anycubic Photon Mono 2.ini``, ``… Mono X 6K.ini``, ``… Mono.ini``,
+``… Mono SE.ini``: ``min_exposure_time = 1``, ``max_exposure_time = 120``,
+``min_initial_exposure_time = 1``, ``max_initial_exposure_time = 300``); each profile's
+``exposure_limits.source`` names its file. The same files give the container version
+(``FILEVERSION_…`` in ``printer_notes``): 517 for the Mono 2, 516 for the Mono X 6K, Mono
+and Mono SE.
+
 Orientation: :attr:`PrinterProfile.transform` maps a design bitmap *as seen from above the
 LCD* (film lying on the screen) to the file's pixel grid. Public sources disagree (UVtools
 reports every Anycubic file as mirrored horizontally; photonic-etcher, which also lays a
@@ -26,6 +35,81 @@ from pmt_lab.errors import BadInputError
 
 FileFormat = Literal["pm3n", "pwmb", "pwma", "pwmo", "pwms", "sl1"]
 Transform = Literal["none", "mirror-x", "mirror-y", "rotate-180"]
+
+
+class ExposureLimits(BaseModel):
+    """Exposure times a printer accepts, s, and where the numbers come from.
+
+    Bottom layers (the first ``bottom_layers`` of a job; a one-layer job's only layer)
+    use the ``bottom`` limits, the others the normal ones. A one-layer job also writes
+    its exposure as the HEADER's normal exposure, so it must satisfy both.
+    """
+
+    model_config = ConfigDict(frozen=True, extra="forbid", use_attribute_docstrings=True)
+
+    min_exposure: float = Field(gt=0)
+    """Shortest normal-layer exposure, s."""
+    max_exposure: float = Field(gt=0)
+    """Longest normal-layer exposure, s."""
+    min_bottom_exposure: float = Field(gt=0)
+    """Shortest bottom-layer exposure, s."""
+    max_bottom_exposure: float = Field(gt=0)
+    """Longest bottom-layer exposure, s."""
+    source: str
+    """Where the limits come from (file and keys)."""
+
+    def check(self, profile_key: str, layer: int, exposure: float, *, bottom: bool) -> None:
+        """Raise `BadInputError` when ``exposure`` (s) is outside the limits.
+
+        Parameters
+        ----------
+        profile_key
+            Named in the message.
+        layer
+            Layer index, named in the message.
+        exposure
+            s.
+        bottom
+            Use the bottom-layer limits.
+        """
+        low, high = (
+            (self.min_bottom_exposure, self.max_bottom_exposure)
+            if bottom
+            else (self.min_exposure, self.max_exposure)
+        )
+        if not (isinstance(exposure, int | float) and low <= exposure <= high):
+            kind = "bottom-layer" if bottom else "normal-layer"
+            raise BadInputError(
+                f"printer job: layer {layer} exposure = {exposure!r} s is outside "
+                f"{profile_key}'s {kind} limits {low:g}–{high:g} s (from {self.source})"
+            )
+
+
+def _uvtools_limits(machine: str) -> ExposureLimits:
+    """The limits of UVtools' bundled PrusaSlicer profile ``Anycubic <machine>.ini``."""
+    return ExposureLimits(
+        min_exposure=1.0,
+        max_exposure=120.0,
+        min_bottom_exposure=1.0,
+        max_bottom_exposure=300.0,
+        source=(
+            f"UVtools PrusaSlicer/printer/Anycubic {machine}.ini: min/max_exposure_time "
+            "1/120 s, min/max_initial_exposure_time 1/300 s"
+        ),
+    )
+
+
+GENERIC_LIMITS = ExposureLimits(
+    min_exposure=1.0,
+    max_exposure=120.0,
+    min_bottom_exposure=1.0,
+    max_bottom_exposure=300.0,
+    source=(
+        "UVtools SL1File.cs printer defaults: Min/MaxExposureTime 1/120 s, "
+        "Min/MaxInitialExposureTime 1/300 s"
+    ),
+)
+"""Limits for a profile that declares none."""
 
 
 class PrinterProfile(BaseModel):
@@ -51,6 +135,9 @@ class PrinterProfile(BaseModel):
     """Native job file extension."""
     file_version: int
     """Anycubic container version written (515, 516 or 517); 0 for ``sl1``."""
+    exposure_limits: ExposureLimits = Field(default_factory=lambda: GENERIC_LIMITS)
+    """Exposure times the printer accepts (with their source); a profile without its own
+    takes UVtools' defaults for an SL1-style printer (:data:`GENERIC_LIMITS`)."""
     transform: Transform = "none"
     """Design (seen from above) → file grid: ``none``, ``mirror-x``, ``mirror-y``,
     ``rotate-180``."""
@@ -58,6 +145,12 @@ class PrinterProfile(BaseModel):
     """True once the calibration pattern confirmed :attr:`transform` on the real unit."""
     notes: str = ""
     """What the user should know about this profile."""
+
+    @property
+    def notes_model(self) -> str:
+        """The model keyword of UVtools' printer notes, e.g. ``PHOTON_MONO_2``
+        (``PRINTER_MODEL_PHOTON_MONO_2``)."""
+        return self.key.upper().replace("-", "_")
 
     @property
     def pixel_pitch_x(self) -> float:
@@ -130,6 +223,7 @@ PROFILES: dict[str, PrinterProfile] = {
             machine_z=165.0,
             file_format="pm3n",
             file_version=517,
+            exposure_limits=_uvtools_limits("Photon Mono 2"),
             transform="rotate-180",
             notes=(
                 "35 µm pixels (143.36 mm / 4096). The paper quotes 51 µm, which is the "
@@ -146,8 +240,13 @@ PROFILES: dict[str, PrinterProfile] = {
             display_height=123.84,
             machine_z=245.0,
             file_format="pwmb",
-            file_version=517,
-            notes="Photon Mono X 6K / M3 Plus (.pwmb), 34.4 µm pixels. Orientation unverified.",
+            file_version=516,
+            exposure_limits=_uvtools_limits("Photon Mono X 6K"),
+            notes=(
+                "Photon Mono X 6K (.pwmb, container 516 as in UVtools' profile of this "
+                "machine; the M3 Plus shares the extension but UVtools' M3 Plus profile "
+                "writes 517), 34.4 µm pixels. Orientation unverified."
+            ),
         ),
         PrinterProfile(
             key="photon-mono",
@@ -159,6 +258,7 @@ PROFILES: dict[str, PrinterProfile] = {
             machine_z=165.0,
             file_format="pwmo",
             file_version=516,
+            exposure_limits=_uvtools_limits("Photon Mono"),
             notes="51 µm pixels: the pitch the paper quotes. Orientation unverified.",
         ),
         PrinterProfile(
@@ -171,6 +271,7 @@ PROFILES: dict[str, PrinterProfile] = {
             machine_z=160.0,
             file_format="pwms",
             file_version=516,
+            exposure_limits=_uvtools_limits("Photon Mono SE"),
             notes="51 µm pixels: the pitch the paper quotes. Orientation unverified.",
         ),
     )

@@ -10,6 +10,8 @@ layout matches UVtools' EncodePW0/DecodePW0). No per-pixel Python loop anywhere.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
@@ -103,14 +105,15 @@ def encode_pw0(image: ArrayLike) -> bytes:
     return out.tobytes()
 
 
-def _run_heads(data: NDArray[np.uint8]) -> NDArray[np.int64] | None:
-    """Positions of the run headers, following the chain of 1- and 2-byte runs from 0;
-    ``None`` when every run is a 2-byte run (the headers are then the even positions)."""
+def _run_heads(data: NDArray[np.uint8]) -> tuple[NDArray[np.int64] | None, bool]:
+    """Positions of the run headers, following the chain of 1- and 2-byte runs from 0
+    (``None`` when every run is a 2-byte run: the headers are then the even positions),
+    and whether the data ends inside a 2-byte run (its header is the last byte)."""
     n = data.size
     code = data >> 4
     two = (code == 0) | (code == 0xF)
     if n % 2 == 0 and bool(two[::2].all()):
-        return None
+        return None, False
     # General case (grey runs): pointer doubling over "next header" links, O(n log n).
     jump = np.arange(n + 2, dtype=np.int64)
     jump[:n] = np.minimum(np.arange(n) + np.where(two, 2, 1), n + 1)
@@ -121,57 +124,136 @@ def _run_heads(data: NDArray[np.uint8]) -> NDArray[np.int64] | None:
         on[jump[on]] = True
         jump = jump[jump]
         reach *= 2
-    if on[n + 1]:
-        raise PrinterFileError("PW0 data ends inside a 2-byte run", "PW0")
-    return np.flatnonzero(on[:n]).astype(np.int64)
+    return np.flatnonzero(on[:n]).astype(np.int64), bool(on[n + 1])
 
 
-def _runs(rle: bytes | bytearray | memoryview) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
-    """Return the code and pixel count of every run."""
+@dataclass(frozen=True)
+class Pw0Runs:
+    """The runs of one layer's PW0 data, checked against the image size.
+
+    Attributes
+    ----------
+    code, count : (k,) int32
+        4-bit code and pixel count of every run that covers the image.
+    trailing_bytes
+        Bytes after the run that completes the image (ignored, as UVtools ignores them).
+    cut_run
+        True when the data ended inside a 2-byte run that was needed for the image; its
+        colour then fills the rest of the image, as UVtools' decoder does.
+    """
+
+    code: NDArray[np.int32]
+    count: NDArray[np.int32]
+    trailing_bytes: int = 0
+    cut_run: bool = False
+
+    @property
+    def lit(self) -> int:
+        """Pixels with a non-zero code."""
+        return int(self.count[self.code != 0].sum(dtype=np.int64))
+
+    def problems(self) -> list[str]:
+        """What a tolerant read had to overlook, in words (empty when nothing)."""
+        found = []
+        if self.trailing_bytes:
+            found.append(f"{self.trailing_bytes} bytes after the runs that complete the image")
+        if self.cut_run:
+            found.append("the last run is cut short; its colour fills the rest of the image")
+        return found
+
+
+def pw0_runs(
+    rle: bytes | bytearray | memoryview, width: int, height: int, *, tolerant: bool = False
+) -> Pw0Runs:
+    """Split ``rle`` into runs and check that they cover exactly ``width × height`` pixels.
+
+    Parameters
+    ----------
+    rle
+        One layer's PW0 bytes.
+    width, height
+        Image size in pixels.
+    tolerant
+        Accept what UVtools' decoder accepts: bytes after the run that completes the
+        image, and data that ends inside a 2-byte run (the run then fills the rest of the
+        image). The result says what was overlooked (:meth:`Pw0Runs.problems`).
+
+    Raises
+    ------
+    PrinterFileError
+        Code ``PW0``: the runs end short or overrun the image (and, when not
+        ``tolerant``, the data ends mid-run or goes on after the image).
+    """
     data = np.frombuffer(rle, dtype=np.uint8)
+    expected = width * height
     if data.size == 0:
-        return np.zeros(0, np.int32), np.zeros(0, np.int32)
-    heads = _run_heads(data)
+        raise PrinterFileError(
+            f"PW0 image ended short: runs cover 0 pixels, expected {width} × {height}", "PW0"
+        )
+    heads, cut = _run_heads(data)
+    if cut and not tolerant:
+        raise PrinterFileError("PW0 data ends inside a 2-byte run", "PW0")
     if heads is None:
         # Black/white only: even bytes are headers, odd bytes the low count bits.
         head = data[0::2].astype(np.int32)
-        return head >> 4, ((head & 0xF) << 8) | data[1::2]
-    head = data[heads].astype(np.int32)
-    code = head >> 4
-    two = (code == 0) | (code == 0xF)
-    second = data[np.minimum(heads + 1, data.size - 1)].astype(np.int32)
-    return code, np.where(two, ((head & 0xF) << 8) | second, head & 0xF)
-
-
-def _checked_runs(
-    rle: bytes | bytearray | memoryview, width: int, height: int
-) -> tuple[NDArray[np.int32], NDArray[np.int32]]:
-    code, count = _runs(rle)
-    total = int(count.sum(dtype=np.int64))
-    expected = width * height
-    if total != expected:
-        what = "ran off the end" if total > expected else "ended short"
+        code, count = head >> 4, ((head & 0xF) << 8) | data[1::2]
+        starts = np.arange(0, data.size, 2, dtype=np.int64)
+    else:
+        head = data[heads].astype(np.int32)
+        code = head >> 4
+        two = (code == 0) | (code == 0xF)
+        second = data[np.minimum(heads + 1, data.size - 1)].astype(np.int32)
+        count = np.where(two, ((head & 0xF) << 8) | second, head & 0xF).astype(np.int32)
+        starts = heads
+    ends = np.cumsum(count, dtype=np.int64)
+    filled, cut_after = False, 0
+    if cut:
+        before = int(ends[-2]) if ends.size > 1 else 0
+        if before < expected:
+            # The cut run fills whatever the runs before it leave, as in UVtools.
+            count[-1] = expected - before
+            ends[-1] = expected
+            filled = True
+        else:
+            # The image was complete before the cut run began: it is a trailing byte.
+            code, count, ends, starts = code[:-1], count[:-1], ends[:-1], starts[:-1]
+            cut_after = 1
+    total = int(ends[-1])
+    if total == expected:
+        return Pw0Runs(code, count, cut_after, filled)
+    if total < expected:
         raise PrinterFileError(
-            f"PW0 image {what}: runs cover {total} pixels, expected {width} × {height}", "PW0"
+            f"PW0 image ended short: runs cover {total} pixels, expected {width} × {height}",
+            "PW0",
         )
-    return code, count
+    last = int(np.searchsorted(ends, expected))  # the first run that reaches the last pixel
+    if not tolerant or int(ends[last]) != expected:
+        raise PrinterFileError(
+            f"PW0 image ran off the end: runs cover {total} pixels, expected {width} × {height}",
+            "PW0",
+        )
+    trailing = int(data.size - starts[last + 1])
+    return Pw0Runs(code[: last + 1], count[: last + 1], trailing, filled)
 
 
-def count_pw0(rle: bytes | bytearray | memoryview, width: int, height: int) -> int:
+def count_pw0(
+    rle: bytes | bytearray | memoryview, width: int, height: int, *, tolerant: bool = False
+) -> int:
     """Check that ``rle`` covers exactly ``width × height`` pixels; return the number of
-    non-zero pixels (without allocating the image).
+    non-zero pixels (without allocating the image). ``tolerant`` as in :func:`pw0_runs`.
 
     Raises
     ------
     PrinterFileError
         Code ``PW0``: the runs end short, overrun the image, or end mid-run.
     """
-    code, count = _checked_runs(rle, width, height)
-    return int(count[code != 0].sum(dtype=np.int64))
+    return pw0_runs(rle, width, height, tolerant=tolerant).lit
 
 
-def decode_pw0(rle: bytes | bytearray | memoryview, width: int, height: int) -> NDArray[np.uint8]:
-    """Decode a layer image.
+def decode_pw0(
+    rle: bytes | bytearray | memoryview, width: int, height: int, *, tolerant: bool = False
+) -> NDArray[np.uint8]:
+    """Decode a layer image (``tolerant`` as in :func:`pw0_runs`).
 
     Returns
     -------
@@ -182,6 +264,7 @@ def decode_pw0(rle: bytes | bytearray | memoryview, width: int, height: int) -> 
     PrinterFileError
         Code ``PW0``: the runs do not cover exactly ``width × height`` pixels.
     """
-    code, count = _checked_runs(rle, width, height)
+    runs = pw0_runs(rle, width, height, tolerant=tolerant)
+    code, count = runs.code, runs.count
     value = np.where(code == 0xF, 0xFF, (code << 4) | code).astype(np.uint8)
     return np.repeat(value, count).reshape(height, width)

@@ -5,7 +5,20 @@ A ZIP archive (UVtools ``SL1File.cs``; research/hardware.md §1.4) holding ``con
 count, …), ``prusaslicer.ini`` (the printer: ``display_pixels_x/y``, ``display_width/height``,
 ``display_mirror_x/y``, ``display_orientation``), thumbnails, and one 8-bit greyscale PNG per
 layer named ``<jobDir>00000.png``. UVtools converts it to any native format. Layers are
-written landscape (PNG width = ``display_pixels_x``).
+written landscape (PNG width = ``display_pixels_x``), already in the printer's file grid
+(the profile's transform applied), so ``display_mirror_x/y`` are 0.
+
+Keys follow what UVtools (``SL1File.cs``) and PrusaSlicer read. UVtools maps every
+``.ini`` key onto one set of properties by name (``printer_model`` and ``printerModel`` are
+the same property, and ``prusaslicer.ini`` is read after ``config.ini``), so both say
+``SL1``. ``numFade`` is what UVtools shows as the bottom-layer count.
+``printer_settings_id`` becomes UVtools' machine name, and so the MACHINE name of an
+Anycubic file it converts to: it is the profile's machine name, as in the native writer.
+``printer_notes`` carries UVtools' keywords (``PRINTER_VENDOR_ANYCUBIC``,
+``PRINTER_MODEL_…``, ``FILEFORMAT_…``, ``FILEVERSION_…``: its "convert to auto" picks the
+target format and version from them) and the lift and wait values of the native job
+between ``START_CUSTOM_VALUES`` and ``END_CUSTOM_VALUES``, separated by a literal ``\n``
+as in UVtools' bundled profiles. The exposure limits are the profile's.
 """
 
 from __future__ import annotations
@@ -25,6 +38,7 @@ from PIL import Image, UnidentifiedImageError
 from pmt_lab import __version__
 from pmt_lab.drivers.errors import PrinterFileError
 from pmt_lab.drivers.printer.profiles import PrinterProfile
+from pmt_lab.errors import BadInputError
 
 MAX_ENTRY = 256 * 1024 * 1024
 """Largest uncompressed archive member accepted, in bytes (zip-bomb guard)."""
@@ -56,6 +70,8 @@ class Sl1Job:
         Images, each (resolution_y, resolution_x) uint8.
     config, printer
         The raw ``config.ini`` and ``prusaslicer.ini`` key/values.
+    bottom_layers
+        ``numFade``: how many leading layers use the bottom exposure (0 when absent).
     """
 
     job_dir: str
@@ -71,6 +87,7 @@ class Sl1Job:
     layers: list[NDArray[np.uint8]]
     config: dict[str, str]
     printer: dict[str, str]
+    bottom_layers: int = 0
 
     @property
     def pixel_pitch_x(self) -> float:
@@ -81,6 +98,33 @@ class Sl1Job:
     def pixel_pitch_y(self) -> float:
         """Pitch along Y in mm."""
         return self.display_height / self.resolution_y
+
+
+NATIVE_JOB_MOTION = {
+    "WaitTimeBeforeCure": 0.0,
+    "BottomLiftHeight": 0.0,
+    "LiftHeight": 0.0,
+    "BottomLiftSpeed": 4.0,
+    "LiftSpeed": 4.0,
+    "RetractSpeed": 4.0,
+}
+"""The native one-layer job's wait (s), lift heights (mm) and speeds (mm/s)
+(:func:`~pmt_lab.drivers.printer.anycubic.write_photon` defaults), passed to UVtools as
+custom values so that a converted job moves as the native one does."""
+
+
+def printer_notes(profile: PrinterProfile) -> str:
+    """``printer_notes`` with UVtools' keywords for ``profile`` (literal ``\\n`` between
+    lines, as PrusaSlicer stores multi-line values)."""
+    lines = ["PRINTER_VENDOR_PRUSA3D", "PRINTER_MODEL_SL1", "PRINTER_VENDOR_ANYCUBIC"]
+    lines.append(f"PRINTER_MODEL_{profile.notes_model}")
+    if profile.file_format != "sl1":
+        lines.append(f"FILEFORMAT_{profile.file_format.upper()}")
+        lines.append(f"FILEVERSION_{profile.file_version}")
+    lines += ["", "START_CUSTOM_VALUES"]
+    lines += [f"{key}_{value:g}" for key, value in NATIVE_JOB_MOTION.items()]
+    lines.append("END_CUSTOM_VALUES")
+    return "\\n".join(lines)
 
 
 def _ini(values: dict[str, object]) -> bytes:
@@ -102,6 +146,7 @@ def write_sl1(
     layer_height: float = 0.05,
     job_dir: str = "pmt",
     created: datetime | None = None,
+    bottom_layers: int = 1,
 ) -> bytes:
     """Return the bytes of a ``.sl1`` archive.
 
@@ -119,15 +164,38 @@ def write_sl1(
         Job name; letters, digits, ``-`` and ``_`` only.
     created
         Creation time written into ``config.ini`` (default now, UTC).
+    bottom_layers
+        How many leading layers use ``bottom_exposure_time`` (``numFade``).
+
+    Raises
+    ------
+    BadInputError
+        A bad argument: no layers, a wrong image size or type, a bad job name, an
+        exposure outside the profile's limits.
     """
     if not layers:
-        raise ValueError("layers: at least one layer is needed")
+        raise BadInputError("printer job: layers: at least one layer is needed")
     if not job_dir or not all(c.isalnum() or c in "-_" for c in job_dir):
-        raise ValueError(f"job_dir = {job_dir!r}: letters, digits, '-' and '_' only")
+        raise BadInputError(
+            f"printer job: job_dir = {job_dir!r}: letters, digits, '-' and '_' only"
+        )
     for i, image in enumerate(layers):
+        image = np.asanyarray(image)
         if image.shape != profile.shape or image.dtype != np.uint8:
-            raise ValueError(f"layer {i}: {image.shape} {image.dtype}, expected {profile.shape}")
+            raise BadInputError(
+                f"printer job: layer {i}: {image.shape} {image.dtype}, expected "
+                f"{profile.shape} uint8 for {profile.key}"
+            )
+    if not isinstance(bottom_layers, int) or not 1 <= bottom_layers <= len(layers):
+        raise BadInputError(
+            f"printer job: bottom_layers = {bottom_layers!r}: allowed 1–{len(layers)}"
+        )
+    if not (isinstance(layer_height, int | float) and 0.001 <= layer_height <= 1.0):
+        raise BadInputError(f"printer job: layer_height = {layer_height!r} mm: allowed 0.001–1 mm")
     bottom = exposure_time if bottom_exposure_time is None else bottom_exposure_time
+    limits = profile.exposure_limits
+    limits.check(profile.key, 0, bottom, bottom=True)
+    limits.check(profile.key, bottom_layers, exposure_time, bottom=False)
     stamp = (created or datetime.now(UTC)).strftime("%Y-%m-%d at %H:%M:%S UTC")
     config = {
         "action": "print",
@@ -138,20 +206,23 @@ def write_sl1(
         "hollow": 0,
         "layerHeight": f"{layer_height:g}",
         "materialName": "MMA-TEGDMA",
-        "numFade": 0,
+        "numFade": bottom_layers,
         "numFast": len(layers),
         "numSlow": 0,
         "printProfile": "pmt-lab",
-        "printTime": f"{bottom + exposure_time * (len(layers) - 1):g}",
+        "printTime": f"{bottom * bottom_layers + exposure_time * (len(layers) - bottom_layers):g}",
         "printerModel": "SL1",
-        "printerProfile": profile.key,
+        "printerProfile": f"Anycubic {profile.machine_name}",
         "printerVariant": "default",
         "prusaSlicerVersion": f"pmt-lab {__version__}",
         "usedMaterial": 0,
     }
     printer = {
         "printer_technology": "SLA",
-        "printer_model": profile.machine_name,
+        "printer_model": "SL1",
+        "printer_settings_id": profile.machine_name,
+        "printer_variant": "default",
+        "printer_notes": printer_notes(profile),
         "display_pixels_x": profile.resolution_x,
         "display_pixels_y": profile.resolution_y,
         "display_width": f"{profile.display_width:g}",
@@ -163,6 +234,10 @@ def write_sl1(
         "initial_exposure_time": f"{bottom:g}",
         "layer_height": f"{layer_height:g}",
         "max_print_height": f"{profile.machine_z:g}",
+        "min_exposure_time": f"{limits.min_exposure:g}",
+        "max_exposure_time": f"{limits.max_exposure:g}",
+        "min_initial_exposure_time": f"{limits.min_bottom_exposure:g}",
+        "max_initial_exposure_time": f"{limits.max_bottom_exposure:g}",
     }
     buffer = io.BytesIO()
     with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
@@ -317,4 +392,7 @@ def _read_sl1(data: bytes) -> Sl1Job:
             layers=layers,
             config=config,
             printer=printer,
+            bottom_layers=int(_number(config, "numFade", "config.ini", int))
+            if "numFade" in config
+            else 0,
         )

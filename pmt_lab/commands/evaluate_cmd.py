@@ -85,14 +85,19 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 
 
 def _target(name: str) -> Any:
-    """A mesh file's path, or the design module's built-in target (a mesh) of that name."""
+    """A mesh file's path, or the design module's built-in target (a mesh) of that name.
+
+    A name that is neither an existing file nor a built-in is refused here, with the
+    built-ins listed and the nearest one suggested (``dom`` -> ``dome``).
+    """
     if name in BUILTIN_TARGETS and not Path(name).exists():
-        import trimesh
+        from pmt_lab.design.targets import builtin_mesh
 
-        from pmt_lab.design.targets import builtin_target
+        return builtin_mesh(name)
+    if not Path(name).exists():
+        from pmt_lab.design.targets import unknown_target_error
 
-        target = builtin_target(name)
-        return trimesh.Trimesh(target.vertices, target.faces, process=False)
+        raise unknown_target_error(name)
     return name
 
 

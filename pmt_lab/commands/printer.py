@@ -41,13 +41,12 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
 def run_calibration(args: argparse.Namespace) -> int:
     """Write the calibration pattern files."""
     from pmt_lab.drivers.printer.calibration import calibration_pattern
-    from pmt_lab.drivers.printer.job import MAX_EXPOSURE, MIN_EXPOSURE, build_job
+    from pmt_lab.drivers.printer.job import build_job, check_exposure
     from pmt_lab.drivers.printer.profiles import get_profile, pitch_note
 
     key = args.printer or load_from_args(args).settings.printer.profile
     profile = get_profile(key)
-    if not MIN_EXPOSURE <= args.exposure <= MAX_EXPOSURE:
-        raise BadInputError(f"--exposure {args.exposure}: allowed {MIN_EXPOSURE}–{MAX_EXPOSURE} s")
+    check_exposure(profile, args.exposure)  # before anything is written
     out = Path(args.out)
     try:
         out.mkdir(parents=True, exist_ok=True)

@@ -50,7 +50,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         add_db_option(p)
         p.set_defaults(handler=run_report, report=name)
     dev = sub.add_parser(
-        "deviations", help="per-specimen deviation from the target (mm, % of diagonal, shells)"
+        "deviations", help="per-specimen deviation from the target (mm, %% of diagonal, shells)"
     )
     dev.add_argument("--format", choices=render.FORMATS, default="text")
     add_db_option(dev)

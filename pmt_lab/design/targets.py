@@ -41,6 +41,30 @@ logger = logging.getLogger(__name__)
 #: Names accepted by :func:`builtin_target`.
 BUILTIN_TARGETS = ("dome", "saddle", "gyroid")
 
+
+def unknown_target_error(name: str, role: str = "target") -> BadInputError:
+    """The message for a target that is neither a mesh file nor a built-in.
+
+    Names the built-ins and, for a near miss (``dom``, ``Dome``, ``sadle``), the one that
+    was probably meant.
+
+    Parameters
+    ----------
+    name
+        What the person typed.
+    role
+        Word used in the message (``target``).
+    """
+    import difflib
+
+    builtins = ", ".join(BUILTIN_TARGETS)
+    message = f"{role} {name}: no such mesh file, and not a built-in target ({builtins})"
+    guess = difflib.get_close_matches(name.strip().lower(), BUILTIN_TARGETS, n=1, cutoff=0.6)
+    if guess:
+        message += f"; did you mean {guess[0]}?"
+    return BadInputError(message)
+
+
 #: A target whose bounding-box diagonal is below this many mm is taken to be in metres.
 METRE_SUSPECT_MM = 1.0
 #: Plausible bounding-box diagonal range for a PMT target, mm.
@@ -256,6 +280,20 @@ def builtin_target(name: str, **kwargs: float) -> Target:
     return target
 
 
+def builtin_mesh(name: str) -> Any:
+    """A built-in target as a ``trimesh.Trimesh`` that names itself in messages.
+
+    The mesh's ``metadata["name"]`` is ``"<name> (built-in)"``; the evaluation uses it
+    wherever it would name a file.
+    """
+    import trimesh
+
+    target = builtin_target(name)
+    return trimesh.Trimesh(
+        target.vertices, target.faces, process=False, metadata={"name": f"{name} (built-in)"}
+    )
+
+
 def load_target(path: str | Path) -> Target:
     """Load and validate a mesh file (STL, OBJ, PLY) as a target in mm.
 
@@ -272,8 +310,10 @@ def load_target(path: str | Path) -> Target:
     import trimesh
 
     path = Path(path)
+    if not path.exists():
+        raise unknown_target_error(str(path))
     if not path.is_file():
-        raise BadInputError(f"{path}: no such mesh file")
+        raise BadInputError(f"target {path} is not a file")
     if path.suffix.lower() not in {".stl", ".obj", ".ply"}:
         raise BadInputError(f"{path}: unsupported mesh format {path.suffix!r} (STL, OBJ, PLY)")
     try:

@@ -116,18 +116,44 @@ def load_mesh(path: str | Path, role: str = "scan") -> trimesh.Trimesh:
             else trimesh.load(str(p), file_type=suffix[1:], force="mesh", process=False)
         )
     except Exception as exc:  # trimesh raises many types for corrupt files
-        raise BadInputError(
-            f"{role} file {p} is not a readable {suffix[1:].upper()} mesh: {exc}"
-        ) from exc
+        # An ImportError here is trimesh reaching for a text-encoding guesser on bytes that
+        # are neither binary nor text mesh data: the file's fault, not the installation's.
+        detail = "its bytes are not mesh data" if isinstance(exc, ImportError) else str(exc)
+        raise BadInputError(f"{role} file {p} is not {_kind(suffix)} mesh: {detail}") from exc
     if not isinstance(loaded, trimesh.Trimesh):
-        raise BadInputError(f"{role} file {p} holds no triangle mesh")
+        raise BadInputError(f"{role} file {p} is not {_kind(suffix)} mesh: no triangle mesh")
     if len(loaded.faces) == 0:
-        kind = "a point cloud" if len(loaded.vertices) else "empty"
-        raise BadInputError(f"{role} file {p} has no triangles ({kind}); a mesh is needed")
+        points = len(loaded.vertices) or _point_count(p, suffix)
+        if points:
+            raise BadInputError(
+                f"{role} file {p} holds {points} points but no triangles (a "
+                "point cloud); export a mesh from the scanner software"
+            )
+        # Nothing parsed from a non-empty file: it is not what its suffix says.
+        raise BadInputError(
+            f"{role} file {p} is not {_kind(suffix)} mesh: nothing in its "
+            f"{p.stat().st_size} bytes parses as {suffix[1:].upper()} triangles"
+        )
     logger.info(
         "read %s %s: %d vertices, %d faces", role, p, len(loaded.vertices), len(loaded.faces)
     )
     return loaded
+
+
+def _point_count(path: Path, suffix: str) -> int:
+    """Vertices of a file that ``force="mesh"`` read as nothing (a point cloud), else 0."""
+    try:
+        raw = trimesh.load(str(path), file_type=suffix[1:], process=False)
+    except Exception:  # only asked to word the message: unreadable means "not a cloud"
+        return 0
+    vertices = getattr(raw, "vertices", None)
+    return len(vertices) if isinstance(raw, trimesh.PointCloud) and vertices is not None else 0
+
+
+def _kind(suffix: str) -> str:
+    """``"an STL"``, ``"a PLY"``, ``"an OBJ"``: the article and type for a suffix."""
+    name = suffix.lstrip(".").upper()
+    return f"{'an' if name[:1] in 'AEFHILMNORSX' else 'a'} {name}"
 
 
 def _load_ply_triangles(path: Path) -> trimesh.Trimesh | None:

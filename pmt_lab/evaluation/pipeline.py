@@ -157,7 +157,9 @@ class EvaluationResult:
 def prepare(mesh: MeshInput, role: str) -> tuple[trimesh.Trimesh, ImportReport]:
     """Load (if a path) and clean a scan or target; see `meshes.clean_mesh`."""
     if isinstance(mesh, trimesh.Trimesh):
-        return clean_mesh(mesh, role=role, source="<mesh>")
+        # A mesh object names itself through its metadata (a built-in target says which).
+        source = str(mesh.metadata.get("name") or "<mesh>")
+        return clean_mesh(mesh, role=role, source=source)
     path = Path(mesh)
     return clean_mesh(load_mesh(path, role=role), role=role, source=str(path))
 

@@ -80,7 +80,7 @@ def _bytes(path: Path, data: bytes) -> Path:
     ("make", "message"),
     [
         (lambda d: d / "missing.stl", "does not exist"),
-        (lambda d: _text(d / "notes.stl", "solid nonsense\nfoo\n"), "has no triangles"),
+        (lambda d: _text(d / "notes.stl", "solid nonsense\nfoo\n"), "is not an STL mesh"),
         (lambda d: _bytes(d / "noise.stl", bytes(range(256)) * 3), "scan file"),
     ],
 )

@@ -51,7 +51,7 @@ def test_empty_file(tmp_path: Path) -> None:
 def test_not_a_mesh_file(tmp_path: Path) -> None:
     path = tmp_path / "scan.ply"
     path.write_text("this is a lab notebook, not a mesh\n")
-    with pytest.raises(BadInputError, match="not a readable PLY mesh|no triangles"):
+    with pytest.raises(BadInputError, match="is not a PLY mesh"):
         load_mesh(path)
 
 

@@ -76,7 +76,7 @@ def test_one_layer_pm3n_matches_the_fixed_offsets_of_hardware_md() -> None:
     assert header[2] == header[4] == 85.0  # exposure = bottom exposure
     assert header[5] == 1.0  # BottomLayersCount is a float
     assert header[11:13] == (4096, 2560)
-    assert header[15] == b"$\0\0\0" and header[16] == 1  # per-layer settings on
+    assert header[15] == b"$\0\0\0" and header[16] == 0  # per-layer settings off (one layer)
     lit = int(np.count_nonzero(image))
     record = struct.unpack_from("<II4fII", data, 0x126F0)
     assert record[4] == 85.0 and record[6] == lit

@@ -183,9 +183,12 @@ def test_build_job_applies_the_profile_transform() -> None:
     assert sl1.filename == "s.sl1" and read_sl1(sl1.data).exposure_time == 85.0
 
 
-def test_exposure_time_is_validated() -> None:
-    with pytest.raises(ValueError, match="exposure_time"):
-        build_job(SMALL, design(SMALL), 0.0)
+@pytest.mark.parametrize("exposure", [0.0, 0.5, 120.5, 300.0, 3600.0, float("nan")])
+def test_exposure_time_is_held_to_the_profile_limits(exposure: float) -> None:
+    with pytest.raises(BadInputError, match=r"outside 1–120 s.*UVtools") as info:
+        build_job(get_profile("photon-mono-2"), design(get_profile("photon-mono-2")), exposure)
+    assert info.value.exit_code == 2
+    assert "Anycubic Photon Mono 2.ini" in str(info.value)
 
 
 async def test_exposure_flow_records_times_hash_and_pitch(tmp_path: Path) -> None:
