@@ -148,6 +148,14 @@ class ScriptedTechnician:
             self.exposures.append(await self._printing)
             self._printing = None
 
+    async def stop_print(self, request: Request) -> None:
+        """Tap Stop on the touchscreen: the LCD goes dark."""
+        printer = self._bench().printer_sim
+        if printer is not None:
+            await printer.stop()
+        if self._printing is not None and self._printing.done():
+            self._printing = None
+
     def _newest_job(self) -> str:
         """The job the technician selects on the touchscreen: the newest on the stick."""
         printer = self._bench().printer_sim
@@ -211,6 +219,7 @@ class ScriptedTechnician:
                 "swelling/return/*": self.take_film,
                 "exposure/start": self.press_print,
                 "exposure/end": self.wait_for_dark,
+                "exposure/stop": self.stop_print,
                 "postcure/place": self.place_under_lamp,
                 "scan/file": self.scan,
                 "fault/*": self.clear_faults,

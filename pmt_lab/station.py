@@ -169,6 +169,11 @@ class StationPrinter:
             self.profile.pixel_pitch_y,
         )
 
+    async def stop_exposure(self) -> bool:
+        """A USB-stick printer is started and stopped on its touchscreen only: the
+        station cannot stop it, so the operator is asked to (returns ``False``)."""
+        return False
+
 
 @dataclass
 class DeviceStatus:

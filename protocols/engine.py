@@ -77,6 +77,34 @@ class RunScrapped(Exception):
     """The operator scrapped the sample; the run ends."""
 
 
+class UvInterrupted(Exception):
+    """A pause cut a UV phase short: the source is off, the step is interrupted."""
+
+
+#: Why a UV phase was cut short when it was the operator's pause.
+PAUSED_UV = "paused by the operator"
+
+
+@dataclass
+class UvPhase:
+    """A phase in which a UV source is on (an exposure, a post-cure).
+
+    Whatever ends it early — pause, stop, abort, a fault, an exception — switches the
+    source off at once (``source_off``, which verifies it) and records how much UV the
+    film got (``dose``) before anything else happens.
+    """
+
+    what: str
+    task: asyncio.Task[Any]
+    source_off: Callable[[], Awaitable[dict[str, Any]]]
+    """Switch the source off and verify it; return what was verified (for the record)."""
+    dose: Callable[[], tuple[dict[str, Any], MeasurementRecord | None]]
+    """The dose (or exposure time) delivered until the source went off: the event's
+    payload and the reading to store with it (if any)."""
+    interrupt: str | None = None
+    """Set when a pause cut the phase short."""
+
+
 class Suspender(Protocol):
     """A condition under which a timed wait must not go on."""
 
@@ -257,6 +285,65 @@ class StepContext:
         self._run.emit("progress", self.step.name, done=done, total=total, label=label)
 
     @contextlib.asynccontextmanager
+    async def uv_phase(
+        self,
+        what: str,
+        *,
+        source_off: Callable[[], Awaitable[dict[str, Any]]],
+        dose: Callable[[], tuple[dict[str, Any], MeasurementRecord | None]],
+    ) -> AsyncIterator[None]:
+        """A phase with a UV source on: a pause ends it at once, source off first.
+
+        Inside, :meth:`ProtocolRun.pause` does not wait for the phase to end: it cancels
+        the phase, ``source_off`` switches the source off (verified), a ``uv.interrupted``
+        event records the dose so far (``dose``), and the step leaves as interrupted
+        (:class:`UvInterrupted`); the run pauses and, on resume, the operator decides to
+        repeat the step or scrap the sample. A stop, an abort or a fault inside the phase
+        switches the source off and records the dose the same way before the engine goes
+        on with its own handling.
+        """
+        run = self._run
+        task = asyncio.current_task()
+        assert task is not None
+        phase = UvPhase(what, task, source_off, dose)
+        run.uv = phase
+        if run.pause_requested:
+            phase.interrupt = PAUSED_UV  # asked just before the source came on
+            task.cancel()
+        try:
+            yield
+        except BaseException as exc:
+            run.uv = None
+            cancelled = isinstance(exc, asyncio.CancelledError)
+            if phase.interrupt is not None and cancelled:
+                task.uncancel()
+            why = phase.interrupt or (
+                "stopped or aborted" if cancelled else f"{type(exc).__name__}: {exc}"
+            )
+            await self._end_uv(phase, why)
+            if phase.interrupt is not None and cancelled:
+                raise UvInterrupted(f"{what}: {why}") from None
+            raise
+        finally:
+            run.uv = None
+
+    async def _end_uv(self, phase: UvPhase, why: str) -> None:
+        """Source off (verified), then the record of the interrupted dose."""
+        try:
+            verified = await phase.source_off()
+        except Exception as exc:  # the engine's safe state asks the operator next
+            logger.error("run %s: %s: source off failed: %s", self._run.run_id, phase.what, exc)
+            verified = {"source_off_error": f"{type(exc).__name__}: {exc}"}
+        delivered, reading = phase.dose()
+        if reading is not None:
+            reading.note = reading.note or f"interrupted ({why})"
+        payload = {"what": phase.what, "why": why, **delivered, **verified}
+        await self._run.commit(
+            events=[EventRecord("uv.interrupted", payload, self.step.name)],
+            measurements=[reading] if reading is not None else None,
+        )
+
+    @contextlib.asynccontextmanager
     async def no_pause(self, why: str) -> AsyncIterator[None]:
         """A phase that must run to its end (e.g. UV on): a pause waits until after it."""
         self._run.unpausable = why
@@ -338,6 +425,8 @@ class ProtocolRun:
         self.steps = protocol.steps(params)
         self.listeners: list[Listener] = []
         self.unpausable: str | None = None
+        self.uv: UvPhase | None = None
+        """The UV phase in progress, if any (a pause ends it at once)."""
         self.suspend_poll = suspend_poll
         self.suspend_limit = suspend_limit
         self._resume = asyncio.Event()
@@ -475,11 +564,26 @@ class ProtocolRun:
 
     # -- operations -----------------------------------------------------------------------
 
+    @property
+    def pause_requested(self) -> bool:
+        """Whether a pause was asked for and has not been resumed."""
+        return self._pause_requested
+
     def pause(self) -> None:
-        """Ask the run to pause at its next pause point."""
+        """Ask the run to pause at its next pause point; inside a UV phase, at once (the
+        source is switched off first)."""
         self._pause_requested = True
         self._resume.clear()
-        self.emit("pause.requested", None, unpausable=self.unpausable)
+        uv = self.uv
+        if uv is not None and uv.interrupt is None and not uv.task.done():
+            uv.interrupt = PAUSED_UV
+            uv.task.cancel()
+        self.emit(
+            "pause.requested",
+            None,
+            unpausable=self.unpausable,
+            uv=uv.what if uv is not None else None,
+        )
 
     def resume(self) -> None:
         """Let a paused run go on."""
@@ -506,7 +610,7 @@ class ProtocolRun:
         """Pause here if a pause was asked for (not inside an unpausable phase)."""
         if self._abort_reason is not None:
             raise RunAborted(self._abort_reason)
-        if not self._pause_requested or self.unpausable:
+        if not self._pause_requested or self.unpausable or self.uv is not None:
             return
         self.state.message = "paused by the operator"
         await self.commit(status="paused", events=[EventRecord("run.paused")])
@@ -679,6 +783,9 @@ class ProtocolRun:
                 await step.run(ctx)
             except (RunAborted, RunScrapped, asyncio.CancelledError):
                 raise
+            except UvInterrupted as exc:
+                await self._paused_mid_uv(step, state, str(exc))
+                continue
             except OperatorDeclined as exc:
                 await self._fault(step, state, f"operator declined: {exc}")
                 continue
@@ -723,6 +830,24 @@ class ProtocolRun:
         await self.commit(status="running")
         if self._irreversibly_started(step, state):
             await self._decide_interrupted(step, state)
+
+    async def _paused_mid_uv(self, step: Step, state: StepState, why: str) -> None:
+        """A pause ended a UV phase (source off, dose recorded): stay paused, then the
+        operator decides on resume whether to repeat the step or scrap the sample."""
+        state.status = "interrupted"
+        self.state.message = (
+            f"paused during {step.title or step.name}: the UV source is off; resume to "
+            "repeat the step or scrap the sample"
+        )
+        await self.commit(
+            status="paused", events=[EventRecord("run.paused", {"during": why}, step.name)]
+        )
+        await self._resume.wait()
+        if self._abort_reason is not None:
+            raise RunAborted(self._abort_reason)
+        self.state.message = ""
+        await self.commit(status="running", events=[EventRecord("run.resumed")])
+        await self._decide_interrupted(step, state)
 
     @staticmethod
     def _irreversibly_started(step: Step, state: StepState) -> bool:

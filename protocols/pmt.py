@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from pmt_lab.protocols.engine import ProtocolDefinition, RunAborted, Step, StepContext
 from pmt_lab.protocols.mass_constancy import MassConstancy
-from pmt_lab.protocols.operator import MeasurementRequest
+from pmt_lab.protocols.operator import Confirmation, MeasurementRequest, OperatorDeclined
 from pmt_lab.protocols.pmt_devices import PMTDevices
 from pmt_lab.protocols.recorder import MeasurementRecord
 
@@ -216,7 +216,37 @@ class ExposureStep(Step):
         started = ctx.clock.monotonic()
         await ctx.mark_irreversible("LCD exposure started")
         await ctx.checkpoint(started_at=started, started_wall=ctx.clock.now().isoformat())
-        async with ctx.no_pause("the printer is exposing"):
+        cut = {"at": started}
+
+        async def lcd_off() -> dict[str, object]:
+            cut["at"] = ctx.clock.monotonic()
+            if await _devices(ctx).printer.stop_exposure():
+                return {"printer_stopped": True, "lcd_dark_confirmed": True}
+            # a printer started from its touchscreen is stopped there: the person says so
+            try:
+                await ctx.operator.confirm(
+                    Confirmation(
+                        "exposure/stop",
+                        "STOP THE PRINT on the printer's touchscreen now (the station cannot "
+                        "stop it); confirm once the LCD is dark.",
+                    )
+                )
+            except OperatorDeclined:
+                return {"printer_stopped": False, "lcd_dark_confirmed": False}
+            return {
+                "printer_stopped": False,
+                "lcd_dark_confirmed": True,
+                "dark_confirmed_after_s": round(ctx.clock.monotonic() - started, 3),
+            }
+
+        def exposed() -> tuple[dict[str, object], MeasurementRecord]:
+            seconds = cut["at"] - started
+            return (
+                {"exposed_s": round(seconds, 3), "planned_s": p.exposure},
+                MeasurementRecord(4, "exposure", seconds, "s", "irr", delivery_info["printer"]),
+            )
+
+        async with ctx.uv_phase("LCD exposure", source_off=lcd_off, dose=exposed):
             await ctx.wait(p.exposure, label="exposure", key="exposed_s", tick=1.0, pausable=False)
             await ctx.confirm(
                 "exposure/end",
@@ -366,10 +396,27 @@ class PostCureStep(Step):
         dose = float(ctx.data.get("dose_mj", 0.0))
         samples: list[float] = list(ctx.data.get("irradiance_samples", []))
         await ctx.mark_irreversible("lamp on")
+        lit = {"since": ctx.clock.monotonic(), "value": 0.0, "off_at": ctx.clock.monotonic()}
+
+        async def lamp_off() -> dict[str, object]:
+            await devices.lamp.switch_off()  # read back from the controller, or raises
+            lit["off_at"] = ctx.clock.monotonic()
+            return {"lamp_off_verified": True}
+
+        def delivered() -> tuple[dict[str, object], MeasurementRecord]:
+            # the light since the last stored reading counts too (at that reading's value)
+            since = max(0.0, lit["off_at"] - lit["since"])
+            value = lit["value"] or guard.last or 0.0
+            total = float(ctx.data.get("dose_mj", 0.0)) + value * since
+            return (
+                {"cured_s": float(ctx.data.get("cured_s", 0.0)), "dose_j": total / 1000.0},
+                MeasurementRecord(6, "dose", total / 1000.0, "J/cm²", None, "radiometer"),
+            )
+
         try:
             await devices.lamp.switch_on()
             await ctx.event("lamp.on", target=p.irradiance)
-            async with ctx.no_pause("the lamp is on"):
+            async with ctx.uv_phase("post-cure lamp", source_off=lamp_off, dose=delivered):
                 while float(ctx.data.get("cured_s", 0.0)) < p.postcure:
                     held = await ctx.hold_while(guard)
                     value = (
@@ -377,6 +424,7 @@ class PostCureStep(Step):
                         if guard.last is not None
                         else await devices.radiometer.irradiance()
                     )
+                    lit["value"] = value
                     step = min(
                         p.irradiance_interval, p.postcure - float(ctx.data.get("cured_s", 0.0))
                     )
@@ -385,6 +433,7 @@ class PostCureStep(Step):
                     samples.append(value)
                     cured = float(ctx.data.get("cured_s", 0.0)) + step
                     ctx.progress(cured, p.postcure, "post-cure")
+                    lit["since"] = ctx.clock.monotonic()  # dose accounted up to here
                     await ctx.record(
                         MeasurementRecord(6, "irradiance", value, "mW/cm²", None, "radiometer"),
                         kind="irradiance",

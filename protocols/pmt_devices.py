@@ -74,6 +74,11 @@ class ExposurePrinter(Protocol):
         """Write the sample's job with ``exposure`` s to the USB folder, verified."""
         ...
 
+    async def stop_exposure(self) -> bool:
+        """Stop a running exposure if the printer can be told to; return whether it
+        confirmed that its LCD is dark (``False``: a person must stop it)."""
+        ...
+
 
 class ScanEvaluator(Protocol):
     """Scores a scanned film against its target and keeps the result with the sample."""

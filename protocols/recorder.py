@@ -133,7 +133,9 @@ class Recorder:
 
     async def _call(self, fn: Callable[[], T]) -> T:
         loop = asyncio.get_running_loop()
-        return await loop.run_in_executor(self._executor, fn)
+        # shielded: a run cancelled (paused in a UV phase, stopped, aborted) while its write
+        # waits for the worker thread must not drop that write from the queue
+        return await asyncio.shield(loop.run_in_executor(self._executor, fn))
 
     def close(self) -> None:
         """Finish pending writes and stop the worker thread."""

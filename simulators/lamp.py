@@ -11,12 +11,16 @@ switches the output off as the real controller does.
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 
 from pmt_lab.clock import Clock
 from pmt_lab.simulators.faults import Fault, FaultPlan
 from pmt_lab.simulators.physics import LedModel
 from pmt_lab.simulators.scpi import ScpiSimulator, parse_number, parse_switch
+
+logger = logging.getLogger(__name__)
 
 
 class Dc2200Simulator(ScpiSimulator):
@@ -58,6 +62,8 @@ class Dc2200Simulator(ScpiSimulator):
         """Accumulated on-time in s (drives aging)."""
         self.head_over_temperature = False
         self.interlock = False
+        self.output_log: list[tuple[float, bool]] = []
+        """Every change of the output: (clock time in s, on)."""
         # Slow ambient drift: three seeded sinusoids with 7–41 min periods.
         self._drift_periods = np.array([420.0, 1130.0, 2460.0])
         self._drift_phases = self.rng.uniform(0.0, 2.0 * np.pi, 3)
@@ -123,6 +129,9 @@ class Dc2200Simulator(ScpiSimulator):
             self._on_since = now
         if not on and self.output_on:
             self.on_seconds += now - self._on_since
+        if on != self.output_on:
+            self.output_log.append((now, on))
+            logger.info("[lamp-sim] output %s at t = %.3f s", "ON" if on else "OFF", now)
         self.output_on = on
 
     # ------------------------------------------------------------------ SCPI

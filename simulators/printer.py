@@ -113,6 +113,9 @@ class PrinterSimulator:
         self.current: str | None = None
         self.exposures: list[ExposureLog] = []
         self.rejections: list[Rejection] = []
+        self.stopped: list[tuple[str, float]] = []
+        """Prints stopped on the touchscreen: (file, clock seconds the LCD was lit)."""
+        self._printing: asyncio.Task[object] | None = None
         self._seen: dict[str, float] = {}
         self.lit = asyncio.Event()
         """Set while the LCD is exposing (a refused file never sets it)."""
@@ -219,12 +222,19 @@ class PrinterSimulator:
             logger.info("[printer-sim] refused %s: %s", filename, exc.detail)
             raise
         self.state, self.current = "exposing", filename
+        self._printing = asyncio.current_task()
         self.lit.set()
         try:
             started_at, t0 = self.clock.now(), self.clock.monotonic()
             exposed = []
             for i, (exposure, image, lit, pixel_hash) in enumerate(images):
-                await self.clock.sleep(exposure)
+                try:
+                    await self.clock.sleep(exposure)
+                except asyncio.CancelledError:
+                    lit_for = self.clock.monotonic() - t0
+                    self.stopped.append((filename, lit_for))
+                    logger.info("[printer-sim] print of %s stopped after %.3f s", filename, lit_for)
+                    raise
                 exposed.append(ExposedLayer(i, exposure, lit, pixel_hash, image))
             log = ExposureLog(
                 filename=filename,
@@ -236,10 +246,21 @@ class PrinterSimulator:
             )
         finally:
             self.state, self.current = "idle", None
+            self._printing = None
             self.lit.clear()
         self.exposures.append(log)
         logger.info("[printer-sim] exposed %s for %.3f s", filename, log.exposed_for)
         return log
+
+    async def stop(self) -> bool:
+        """The operator's tap on Stop: the LCD goes dark at once; return whether a print
+        was running."""
+        task = self._printing
+        if task is None or task.done():
+            return False
+        task.cancel()
+        await asyncio.wait({task})
+        return True
 
     async def watch(self, *, auto_print: bool = False, poll: float = 1.0) -> None:
         """Poll the folder forever (cancel to stop); with ``auto_print`` print each new file

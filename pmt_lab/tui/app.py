@@ -344,7 +344,13 @@ class PmtLabApp(App[None]):
     def on_engine_update(self, message: EngineUpdate) -> None:
         before = self.model.uv
         self.model.apply(message.event)
-        if message.event.kind == "pause.requested" and message.event.payload.get("unpausable"):
+        if message.event.kind == "pause.requested" and message.event.payload.get("uv"):
+            self.notify(
+                f"Pausing now: {message.event.payload['uv']} is cut short, the UV source "
+                "switched off; on resume you decide to repeat the step or scrap the sample",
+                severity="warning",
+            )
+        elif message.event.kind == "pause.requested" and message.event.payload.get("unpausable"):
             self.notify(
                 f"Pause requested: it takes effect once {message.event.payload['unpausable']} "
                 "has ended",
@@ -406,8 +412,9 @@ class PmtLabApp(App[None]):
         if not self.run_active():
             self.notify("no active run")
             return
+        in_uv = self.active_run is not None and self.active_run.uv is not None
         self.pause_or_resume()
-        if self.active_run is not None and self.active_run.status != "paused":
+        if self.active_run is not None and self.active_run.status != "paused" and not in_uv:
             self.notify("pause requested: the run pauses at its next pause point")
 
     @work(group="abort-dialog", exclusive=True, exit_on_error=False)

@@ -127,6 +127,12 @@ class RunModel:
             self.lamp_uv = True
         elif kind in ("lamp.off", "devices.safe"):
             self.lamp_uv = False
+        elif kind == "uv.interrupted":
+            if payload.get("lamp_off_verified"):
+                self.lamp_uv = False
+            if payload.get("lcd_dark_confirmed") or payload.get("printer_stopped"):
+                self.printer_uv = False
+            self.log.append(f"{kind} {step or ''} {payload.get('why', '')}".strip())
         if kind in ("operator.confirmed", "operator.chose", "operator.entered", "measurement"):
             self.prompt = ""
         if kind in ("step.fault", "run.aborted", "run.scrapped", "run.completed", "run.paused"):
