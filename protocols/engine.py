@@ -269,6 +269,14 @@ class StepContext:
         await self._run.pause_point()
         return answer
 
+    async def confirm_now(self, key: str, text: str) -> None:
+        """Ask for a confirmation that must not wait for a pause (stopping a UV source),
+        and record it; listeners hear the prompt as for :meth:`confirm`."""
+        request = Confirmation(key, text)
+        self._run.emit("prompt", self.step.name, key=key, text=text)
+        await self.operator.confirm(request)
+        await self.event("operator.confirmed", key=key)
+
     async def hold_while(self, suspender: Suspender) -> float:
         """Suspend while ``suspender`` holds; return the protocol time spent suspended."""
         return await self._run.hold_while(suspender, self)

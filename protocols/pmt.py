@@ -17,7 +17,7 @@ from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from pmt_lab.protocols.engine import ProtocolDefinition, RunAborted, Step, StepContext
 from pmt_lab.protocols.mass_constancy import MassConstancy
-from pmt_lab.protocols.operator import Confirmation, MeasurementRequest, OperatorDeclined
+from pmt_lab.protocols.operator import MeasurementRequest, OperatorDeclined
 from pmt_lab.protocols.pmt_devices import PMTDevices
 from pmt_lab.protocols.recorder import MeasurementRecord
 
@@ -224,12 +224,10 @@ class ExposureStep(Step):
                 return {"printer_stopped": True, "lcd_dark_confirmed": True}
             # a printer started from its touchscreen is stopped there: the person says so
             try:
-                await ctx.operator.confirm(
-                    Confirmation(
-                        "exposure/stop",
-                        "STOP THE PRINT on the printer's touchscreen now (the station cannot "
-                        "stop it); confirm once the LCD is dark.",
-                    )
+                await ctx.confirm_now(
+                    "exposure/stop",
+                    "STOP THE PRINT on the printer's touchscreen now (the station cannot "
+                    "stop it); confirm once the LCD is dark.",
                 )
             except OperatorDeclined:
                 return {"printer_stopped": False, "lcd_dark_confirmed": False}
