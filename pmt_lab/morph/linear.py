@@ -20,7 +20,13 @@ Two factorisations, the same answers to rounding:
   ordering, but a vertex's coordinates stay together in the supernodes (10.9 k
   unknowns: 110 → 78 ms).
 
-``auto`` takes CHOLMOD when cvxopt is installed.
+``auto`` takes CHOLMOD when cvxopt is installed (:data:`AUTO_BACKEND` overrides that:
+the tests run the solver on each backend).
+
+A diagonal shift scales each diagonal entry by its own size, with a floor of
+:data:`SHIFT_FLOOR` × the mean diagonal: a row whose diagonal is zero (a flat film has
+no out-of-plane stiffness to second order at some vertices) is otherwise out of the
+shift's reach, and no shift could make the matrix positive definite.
 """
 
 from __future__ import annotations
@@ -41,6 +47,11 @@ logger = logging.getLogger(__name__)
 
 #: Factorisation choices (:class:`SymmetricSystem`).
 BACKENDS = ("auto", "cholmod", "superlu")
+#: What ``auto`` means when set (``cholmod`` or ``superlu``); None: CHOLMOD when cvxopt
+#: is installed, else SuperLU.
+AUTO_BACKEND: str | None = None
+#: Smallest diagonal entry a shift is scaled by, as a fraction of the mean |diagonal|.
+SHIFT_FLOOR = 1e-8
 
 
 class Factor(Protocol):
@@ -183,6 +194,8 @@ class SymmetricSystem:
             raise ValueError("every row of the pattern must hold its diagonal entry")
         self.hold(np.zeros(0, dtype=np.int64) if held is None else held)
         self.backend = backend_name(backend)
+        self.block = block
+        self._other: Callable[[FloatArray], Factor] | None = None
         self._factorise: Callable[[FloatArray], Factor] = (
             _Cholmod(indptr, indices)
             if self.backend == "cholmod"
@@ -205,12 +218,29 @@ class SymmetricSystem:
         out[self.held_diagonal] = scale
         return out
 
-    def factor(self, data: FloatArray, shift: float = 0.0) -> Factor:
-        """Factorise ``A + shift · diag|A|`` for ``A`` with CSR data ``data`` (nnz,)."""
+    def factor(self, data: FloatArray, shift: float = 0.0, other: bool = False) -> Factor:
+        """Factorise ``A + shift · max(diag|A|, floor)`` for ``A`` with CSR data ``data``
+        (nnz,); the floor is :data:`SHIFT_FLOOR` × the mean |diagonal|.
+
+        ``other``: with the other backend (built on first use), for a matrix that the
+        system's own backend could not factorise at any shift.
+        """
         if shift != 0.0:
             data = data.copy()
-            data[self.diagonal] += shift * np.abs(data[self.diagonal])
-        return self._factorise(data)
+            diagonal = np.abs(data[self.diagonal])
+            floor = SHIFT_FLOOR * (float(np.mean(diagonal)) or 1.0)
+            data[self.diagonal] += shift * np.maximum(diagonal, floor)
+        if not other:
+            return self._factorise(data)
+        if self._other is None:
+            self._other = (
+                _SuperLU(self.indptr, self.indices, self.block)
+                if self.backend == "cholmod"
+                else _Cholmod(self.indptr, self.indices)
+                if backend_available("cholmod")
+                else self._factorise
+            )
+        return self._other(data)
 
 
 def backend_name(backend: str) -> str:
@@ -223,17 +253,26 @@ def backend_name(backend: str) -> str:
     """
     if backend not in BACKENDS:
         raise ValueError(f"linear solver must be one of {', '.join(BACKENDS)}, got {backend!r}")
+    if backend == "auto" and AUTO_BACKEND is not None:
+        backend = AUTO_BACKEND
     if backend == "superlu":
         return backend
+    if not backend_available("cholmod"):
+        if backend == "cholmod":
+            raise ValueError("linear solver 'cholmod' needs cvxopt (pip install 'pmt-lab[fast]')")
+        return "superlu"
+    return "cholmod"
+
+
+def backend_available(backend: str) -> bool:
+    """Whether ``cholmod`` or ``superlu`` can run here (cvxopt installed for CHOLMOD)."""
+    if backend != "cholmod":
+        return True
     try:
         import cvxopt.cholmod  # noqa: F401
     except ImportError:
-        if backend == "cholmod":
-            raise ValueError(
-                "linear solver 'cholmod' needs cvxopt (pip install 'pmt-lab[fast]')"
-            ) from None
-        return "superlu"
-    return "cholmod"
+        return False
+    return True
 
 
 class _SuperLU:

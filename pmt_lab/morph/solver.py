@@ -439,6 +439,10 @@ def newton(
         The Newton systems of ``model``'s pattern (:class:`.linear.SymmetricSystem`),
         reused across calls; default: a new one (``auto`` backend).
 
+    A state whose residual is below ``gtol`` and whose own full Newton correction moves
+    no vertex more than ``xtol`` is converged, whatever the line search then does with
+    that correction (it is returned as it is).
+
     Returns
     -------
     x, iterations, residual, last_step, converged
@@ -479,11 +483,21 @@ def newton(
             count.factorisations += 1
             relax = 10.0
         if not factor.positive_definite:
+            # the backend's own verdict at every shift: ask the other one once
+            factor = system.factor(hess, shift, other=True)
+            count.factorisations += 1
+        if not factor.positive_definite:
             break
         d = factor.solve(rhs).reshape(n, 3)
         slope = float(-rhs @ d.reshape(-1))
         move = float(np.linalg.norm(d, axis=1).max())
+        # this state meets both tolerances by its own Newton correction: it is converged
+        # whatever the step from it does (below the tolerances, the line search's
+        # decisions are rounding noise, and they differ between machines and backends)
+        near = shift == 0.0 and residual < gtol and move < xtol
         if not np.isfinite(move) or slope >= 0.0:
+            if near:
+                return x, its, residual, move, True
             break
         alpha = min(1.0, max_move / move) if move > 0 else 1.0
         noise = ENERGY_RESOLUTION * max(abs(energy), 1e-300)
@@ -504,6 +518,8 @@ def newton(
                 break
             alpha *= 0.5
             count.backtracks += 1
+        if near and not (accepted and alpha == 1.0):
+            return x, its, residual, move, True
         if not accepted:
             # nothing lowers the energy along a descent direction: a numerical floor
             break

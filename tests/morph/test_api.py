@@ -14,6 +14,9 @@ from pmt_lab.morph import morph_bitmap, resolution_edges
 
 PITCH = 0.05
 
+#: every solve here runs on each linear-solver backend (conftest.py)
+pytestmark = pytest.mark.usefixtures("linear_solver")
+
 
 def _radial_rods(n: int = 6, radius_mm: float = 7.0, width_mm: float = 0.4) -> np.ndarray:
     """A disk pattern of radial rods (an e-cone maker), as seen from above the LCD."""

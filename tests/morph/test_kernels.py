@@ -203,3 +203,28 @@ def test_block_ordering_keeps_a_vertex_together_and_refuses_partial_blocks() -> 
     assert np.all(blocks[:, 0] % 3 == 0)
     with pytest.raises(ValueError, match="whole blocks"):
         block_ordering(a.indptr[:-1].astype(np.int64), a.indices.astype(np.int64), 3)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_shift_reaches_a_zero_diagonal(backend: str) -> None:
+    """A row with a zero diagonal (a flat film's out-of-plane coordinate with nothing
+    bending it yet) is not positive definite; a shift scaled by the diagonal alone
+    could never change that, the floored shift does."""
+    a = sp.csr_matrix(sp.kron(_laplacian_system(4), np.eye(3)))
+    a.sort_indices()
+    system = SymmetricSystem(a.indptr.astype(np.int64), a.indices.astype(np.int64), backend=backend)
+    data = a.data.copy()
+    row = 7
+    lo, hi = a.indptr[row], a.indptr[row + 1]
+    data[lo:hi] = 0.0  # row and column 7 empty: singular
+    column = a.indices == row
+    data[column] = 0.0
+    assert not system.factor(data).positive_definite
+    factor = system.factor(data, 1e-6)
+    assert factor.positive_definite
+    # the other backend gives the same answer
+    rhs = np.ones(a.shape[0])
+    rhs[row] = 0.0
+    np.testing.assert_allclose(
+        system.factor(data, 1e-6, other=True).solve(rhs), factor.solve(rhs), rtol=1e-8
+    )

@@ -25,6 +25,9 @@ from pmt_lab.morph.solver import FilmModel, SolveReport, SolverOptions, newton, 
 
 Fun = Callable[[Any], tuple[Any, Any]]
 
+#: every solve here runs on each linear-solver backend (conftest.py)
+pytestmark = pytest.mark.usefixtures("linear_solver")
+
 
 def _fd_check(fun: Fun, x0: Any, eps: float = 1e-6) -> Any:
     """Central differences of a (value, gradient) function at x0 (flat array)."""
@@ -82,7 +85,7 @@ def test_rod_strip_in_shrinking_membrane_buckles() -> None:
 
 
 @pytest.fixture(scope="module")
-def solved_strip() -> tuple[FilmModel, FloatArray, SolveReport]:
+def solved_strip(linear_solver: str) -> tuple[FilmModel, FloatArray, SolveReport]:
     """A 16 × 8 mm film with a lengthwise rod, shrunk and solved (seeded): model, shape,
     report."""
     w, length = 8.0, 16.0

@@ -8,10 +8,12 @@ them: ``.venv/bin/python -P -m pytest tests/tui --snapshot-update``.
 from __future__ import annotations
 
 import shutil
+import time
 from pathlib import Path
 from typing import Any
 
 import pytest
+from textual.screen import ModalScreen
 from textual.widgets import Input
 
 from pmt_lab.protocols.pmt import PMT_PROTOCOL
@@ -36,14 +38,29 @@ def snap_app(bench: Any) -> PmtLabApp:
     return PmtLabApp(bench.context, offer_resume=False)
 
 
+#: Longest wait for a screen's workers, s: far beyond any load, so that a slow machine
+#: waits instead of taking the picture early (and a hung worker fails the test).
+SETTLE_SECONDS = 60.0
+
+
 async def settle(pilot: Any) -> None:
-    """Wait until the station is open and every screen worker has finished."""
+    """Wait until the station is open and every screen worker has finished — or, for a
+    worker that opened a dialog and waits for its answer, until the dialog is up.
+
+    Waiting a fixed number of pauses instead made the picture depend on the machine's
+    load: a key pressed before the sample dialog was mounted went to the screen below,
+    and the snapshot showed another sample.
+    """
     app: PmtLabApp = pilot.app
     await app.wait_for_station()
-    for _ in range(50):
+    deadline = time.monotonic() + SETTLE_SECONDS
+    while True:
         busy = [w for w in app.workers if w.group not in BACKGROUND and not w.is_finished]
         if not busy:
             break
+        if isinstance(app.screen, ModalScreen) and all(w.group.endswith("-dialog") for w in busy):
+            break
+        assert time.monotonic() < deadline, f"screen workers still busy: {busy}"
         await pilot.pause(0.02)
     for node in app.screen.query(Input):
         node.cursor_blink = False
@@ -101,3 +118,25 @@ def test_run_screen_during_the_exposure(snap_compare: Any, snap_app: PmtLabApp, 
         await pilot.pause()
 
     assert snap_compare(snap_app, terminal_size=size, run_before=run_before)
+
+
+async def test_a_slow_sample_list_does_not_change_what_the_keys_pick(
+    snap_app: PmtLabApp, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """On a loaded machine the sample dialog opens late; the keys of the measurements
+    snapshot must still pick PF-01-02 (they picked PF-01-01 once: 'down' went to the
+    screen below the dialog that was not up yet)."""
+    from pmt_lab.tui.screens.measurements import MeasurementsScreen
+
+    original = MeasurementsScreen._samples
+
+    def slow(self: MeasurementsScreen) -> list[tuple[int, str]]:
+        time.sleep(3.0)  # in the worker's thread: longer than the old fixed wait (~2 s)
+        return original(self)
+
+    monkeypatch.setattr(MeasurementsScreen, "_samples", slow)
+    async with snap_app.run_test(size=(80, 24)) as pilot:
+        await before("4", "s", "down", "enter")(pilot)
+        screen = pilot.app.screen
+        assert isinstance(screen, MeasurementsScreen)
+        assert screen.sample_label == "PF-01-02"
