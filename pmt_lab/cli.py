@@ -27,6 +27,7 @@ Handler = Callable[[argparse.Namespace], int]
 #: each line here is the help its module registers.
 COMMANDS: dict[str, tuple[str, str]] = {
     "tui": ("tui_cmd", "the bench TUI (also `pmt-lab` with no arguments, in a terminal)"),
+    "serve": ("serve_cmd", "the bench TUI in a browser (textual-serve)"),
     "dry-run": ("dryrun_cmd", "run the whole PMT protocol on simulated devices (virtual clock)"),
     "design": ("design_cmd", "design the exposure bitmap and crease pattern for a target surface"),
     "morph": ("morph_cmd", "forward model: the 3D shape a design's film takes after drying"),

@@ -12,6 +12,7 @@ import argparse
 import contextlib
 import datetime as dt
 import logging
+import os
 import sys
 from collections.abc import AsyncIterator
 from pathlib import Path
@@ -52,6 +53,11 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default=1.0,
         help="simulated station only: clock seconds per wall second to start with "
         "(the f key cycles 1, 10, 60, 600, 3600)",
+    )
+    parser.add_argument(
+        "--watch",
+        action="store_true",
+        help="watch only: show the station's runs, never open a device, refuse every action",
     )
     parser.set_defaults(handler=run)
 
@@ -173,15 +179,42 @@ def run(args: argparse.Namespace) -> int:
     context = build_context(
         settings, db, operator, simulated=simulated, speed=float(getattr(args, "speed", 1.0))
     )
-    notifier = station_notifier(settings, db, operator)
+    watch_only = bool(getattr(args, "watch", False))
+    notifier = None if watch_only else station_notifier(settings, db, operator)
     context.notifier, context.prompt_idle = notifier, settings.notify.prompt_idle
+    take_bench(context, settings, operator, watch_only=watch_only)
     try:
-        PmtLabApp(context).run()
+        PmtLabApp(context, offer_resume=context.watch is None).run()
     finally:
         if notifier is not None:
             notifier.close(settings.notify.drain)
+        if context.bench is not None:
+            context.bench.release()
         db.dispose()
     return 0
+
+
+#: Set by ``pmt-lab serve`` for the app it starts per browser: the browser's address.
+SERVED_CLIENT_ENV = "PMT_SERVE_CLIENT"
+
+
+def take_bench(context: Any, settings: Settings, operator: str, *, watch_only: bool) -> None:
+    """Take the station's bench lock for ``context``, or make it a watcher.
+
+    ``--watch`` watches without asking; otherwise the first TUI of the station gets the
+    bench and every later one watches, told who holds it.
+    """
+    from pmt_lab.bench_lock import BenchLock, lock_path
+
+    if watch_only:
+        context.watch = "this session was opened read-only (--watch)"
+        return
+    client = os.environ.get(SERVED_CLIENT_ENV)
+    via = f"browser {client}" if client else "terminal"
+    bench = BenchLock(lock_path(settings.database.data_dir, context.actor.station), operator, via)
+    context.bench = bench
+    if not bench.acquire():
+        context.watch = bench.held_by()
 
 
 def station_notifier(settings: Settings, db: Database, operator: str) -> Any:

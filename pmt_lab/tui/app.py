@@ -48,6 +48,9 @@ if TYPE_CHECKING:
 
 logger = logging.getLogger(__name__)
 
+#: s between two reads of the watched run from the database.
+WATCH_POLL = 2.0
+
 MODE_KEYS = (
     ("1", "run", "Run"),
     ("2", "station", "Station"),
@@ -96,6 +99,8 @@ class PmtLabApp(App[None]):
         "reports": ReportsScreen,
     }
     DEFAULT_MODE = "run"
+    #: Below 64 columns (a phone's browser) screens get the class ``-narrow``.
+    HORIZONTAL_BREAKPOINTS: ClassVar[list[tuple[int, str]] | None] = [(0, "-narrow"), (64, "-wide")]
     BINDINGS: ClassVar[list[BindingType]] = [
         *(
             Binding(key, f"switch_mode('{mode}')", label, show=False)
@@ -137,7 +142,87 @@ class PmtLabApp(App[None]):
 
     def on_mount(self) -> None:
         self.theme = self.theme or "textual-dark"
-        self._station_lifetime()
+        if self.context.watch is None:
+            self._station_lifetime()
+        else:
+            self._start_watching()
+
+    # -- watching a bench another app controls ------------------------------------------
+
+    def _start_watching(self) -> None:
+        self.station_error = f"watching only: {self.context.watch}"
+        self._station_open.set()
+        self._watch_timer = self.set_interval(WATCH_POLL, self._poll_watched, name="watch")
+        self._poll_watched()
+
+    @work(group="watch", exclusive=True, exit_on_error=False)
+    async def _poll_watched(self) -> None:
+        from pmt_lab.tui.watch import watched_model
+
+        model = await asyncio.to_thread(
+            watched_model, self.context.db, self.context.actor.station, PROTOCOLS
+        )
+        if self.context.watch is None or model is None:
+            return
+        self.model = model
+        self.uv = model.uv
+        self.run_revision += 1
+
+    async def run_action(
+        self,
+        action: str | Any,
+        default_namespace: Any = None,
+        namespaces: Any = None,
+    ) -> bool:
+        """Run an action; a watcher runs only those that change nothing but the view."""
+        if self.context.watch is not None and isinstance(action, str):
+            from textual.actions import parse
+            from textual.screen import ModalScreen, Screen
+
+            prefix, name, _ = parse(action)
+            target = self if prefix == "app" else default_namespace or self
+            if prefix == "screen":
+                target = self.screen
+            kind = (
+                "app"
+                if target is self
+                else "dialog"
+                if isinstance(target, ModalScreen)
+                else "screen"
+                if isinstance(target, Screen)
+                else "widget"
+            )
+            from pmt_lab.tui.watch import watcher_may
+
+            if not watcher_may(name, kind):
+                self._refuse(name)
+                return True
+        return await super().run_action(action, default_namespace, namespaces)
+
+    def _refuse(self, action: str) -> None:
+        bench = self.context.bench
+        if self.context.watch is not None and bench is not None and bench.acquire():
+            self.context.watch = None
+            self.watch_timer_stop()
+            self.station_error = ""
+            self._station_open.clear()
+            self.model = RunModel()
+            self.run_revision += 1
+            self.notify("The bench was free: you hold it now (opening the station).")
+            self._station_lifetime()
+            return
+        reason = self.context.watch or ""
+        if bench is not None and not bench.held:
+            reason = bench.held_by()
+            self.context.watch = reason
+        logger.info("watcher refused %s: %s", action, reason)
+        self.notify(f"Watching only, nothing was done: {reason}.", severity="warning")
+
+    def watch_timer_stop(self) -> None:
+        """Stop polling the database for the watched run."""
+        timer = getattr(self, "_watch_timer", None)
+        if timer is not None:
+            timer.stop()
 
     @work(group="station", exit_on_error=False)
     async def _station_lifetime(self) -> None:

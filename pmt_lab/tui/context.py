@@ -13,6 +13,7 @@ from contextlib import AbstractAsyncContextManager
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Protocol
 
+from pmt_lab.bench_lock import BenchLock
 from pmt_lab.db import Database
 from pmt_lab.db.repository import Actor
 from pmt_lab.notify import Notifier
@@ -88,6 +89,12 @@ class StationContext:
         Tells the technician when a run needs them (``notify.urls``), or ``None``.
     prompt_idle
         A prompt is notified only when no prompt was answered for this long, s.
+    watch
+        Why this app only watches (``--watch``, or who holds the bench), or ``None`` when
+        it controls the bench: a watcher never opens the station and refuses every action.
+    bench
+        The station's bench lock: a watcher that was not asked to watch takes the bench
+        when it is free and the technician tries to act.
     """
 
     db: Database
@@ -102,3 +109,5 @@ class StationContext:
     protocol: ProtocolDefinition = PMT_PROTOCOL
     notifier: Notifier | None = None
     prompt_idle: float = 300.0
+    watch: str | None = None
+    bench: BenchLock | None = None

@@ -22,6 +22,8 @@ from pmt_lab.tui.model import Progress, RunModel
 from tests.tui.conftest import FAST
 
 SIZES = [(80, 24), (120, 40)]
+#: A phone's browser showing the served TUI (pmt-lab serve): the Run screen stacks.
+PHONE = (44, 34)
 USB = Path("/tmp/pmt-lab-tui-snapshot-usb")
 BACKGROUND = {"station", "protocol"}
 
@@ -87,7 +89,7 @@ def test_screen(snap_compare: Any, snap_app: PmtLabApp, keys: tuple[str, ...], s
     assert snap_compare(snap_app, terminal_size=size, run_before=before(*keys))
 
 
-@pytest.mark.parametrize("size", SIZES, ids=lambda s: f"{s[0]}x{s[1]}")
+@pytest.mark.parametrize("size", [*SIZES, PHONE], ids=lambda s: f"{s[0]}x{s[1]}")
 def test_run_screen_during_the_exposure(snap_compare: Any, snap_app: PmtLabApp, size: Any) -> None:
     """The Run screen as the technician sees it 62 s into an 85 s exposure: UV banner on."""
 
