@@ -100,7 +100,7 @@ class PmtLabApp(App[None]):
     }
     DEFAULT_MODE = "run"
     #: Below 64 columns (a phone's browser) screens get the class ``-narrow``.
-    HORIZONTAL_BREAKPOINTS: ClassVar[list[tuple[int, str]] | None] = [(0, "-narrow"), (64, "-wide")]
+    HORIZONTAL_BREAKPOINTS = [(0, "-narrow"), (64, "-wide")]
     BINDINGS: ClassVar[list[BindingType]] = [
         *(
             Binding(key, f"switch_mode('{mode}')", label, show=False)

@@ -71,7 +71,9 @@ def serve(tmp_path: Path) -> Iterator[Callable[..., int]]:
         log = open(tmp_path / f"serve-{port}.log", "wb")  # noqa: SIM115
         logs.append(log)
         process = subprocess.Popen(
-            [*PMT_LAB, "--config", str(_config(tmp_path)), "serve", "--port", str(port), *args],
+            # -v: the requests are logged, so that the log can be checked for the token
+            [*PMT_LAB, "-v", "--config", str(_config(tmp_path)), "serve", "--port", str(port)]
+            + list(args),
             stdout=log,
             stderr=subprocess.STDOUT,
             env=_env(),
@@ -134,13 +136,15 @@ class Screen:
         return ESCAPES.sub("", "".join(chunks))
 
     def wait_for(self, wanted: str, timeout: float = 60.0) -> str:
-        """Wait until ``wanted`` appears after what was already waited for."""
+        """Wait until the regular expression ``wanted`` matches after what was already
+        waited for."""
         deadline = time.monotonic() + timeout
+        pattern = re.compile(wanted)
         while True:
             text = self.text()
-            at = text.find(wanted, self.seen)
-            if at >= 0:
-                self.seen = at + len(wanted)
+            found = pattern.search(text, self.seen)
+            if found is not None:
+                self.seen = found.end()
                 return text
             if time.monotonic() > deadline:
                 self.browser.screenshot(self.folder / "served-failed.png")
@@ -163,8 +167,9 @@ def test_the_served_tui_in_headless_chromium(
     browser.before_page_scripts(KEEP_TERMINAL_OUTPUT)
     browser.open(f"http://127.0.0.1:{port}/")
     screen = Screen(browser, tmp_path)
-    screen.wait_for("SIMULATED STATION")
-    screen.wait_for("No run. Press n to start one on a sample.")
+    # the station bar's label: SIMULATED STATION (with the clock's speed once it is open)
+    screen.wait_for(r"SIMULATED (×60 )?STATION")
+    screen.wait_for(r"No run\. Press n to start one on a sample\.")
     browser.screenshot(tmp_path / "served-run-screen.png")
     screen.type("n")
     screen.wait_for(sample)
@@ -178,9 +183,9 @@ def test_the_served_tui_in_headless_chromium(
         screen.type(answer + ENTER)
     screen.wait_for("Immerse the film")
     screen.type(ENTER)
-    text = screen.wait_for("until weighing 1: ")
-    assert re.search(r"until weighing 1: \d+ min \d\d s left of 30 min 00 s", text), text[-800:]
-    screen.wait_for("SIMULATED ×60 · run 1 RUNNING")
+    text = screen.wait_for(r"until weighing 1: \d+ min \d\d s left of 30 min 00 s")
+    assert "Swelling in the second monomer" in text
+    assert "SIMULATED ×60 · run 1 RUNNING" in text
     shot = tmp_path / "served-countdown.png"
     browser.screenshot(shot)
     assert shot.stat().st_size > 10_000
@@ -245,7 +250,7 @@ def test_the_token_is_printed_once_stored_privately_and_checked(
     secret = tmp_path / "secrets.toml"
     assert oct(secret.stat().st_mode & 0o777) == "0o600"
     assert token in secret.read_text()
-    port = serve("--watch", "-v")
+    port = serve("--watch")
     base = f"http://127.0.0.1:{port}/"
     status, body, _ = _get(base)
     assert status == 403 and "access token" in body
@@ -259,7 +264,7 @@ def test_the_token_is_printed_once_stored_privately_and_checked(
     assert status == 200 and "textual-terminal" in body
     assert f"ws://127.0.0.1:{port}/ws" in body
     log = (tmp_path / f"serve-{port}.log").read_text()
-    assert token not in log
+    assert token not in log and "GET /?token=<redacted> " in log
     shown = json.dumps(
         subprocess.run(
             [*PMT_LAB, "--config", str(_config(tmp_path)), "config", "show"],
