@@ -262,6 +262,18 @@ class PmtLabApp(App[None]):
         if station_workers:
             await self.workers.wait_for_complete(station_workers)
 
+    async def _on_exit_app(self) -> None:
+        # However the app ends — q, a browser tab closed under pmt-lab serve (the web
+        # driver's quit), SIGTERM — a run is stopped resumably and the devices are left
+        # safe first; otherwise the cancelled workers would leave the run "running" and
+        # the station closed under it.
+        if self.context.watch is None and not self._station_closing.is_set():
+            try:
+                await self.close_station()
+            except Exception:  # exiting all the same; the run resumes from its checkpoint
+                logger.exception("closing the station on exit failed")
+        await super()._on_exit_app()
+
     @work(group="quit", exclusive=True, exit_on_error=False)
     async def action_request_quit(self) -> None:
         """Quit; an active run is stopped (devices safe, resumable) after a confirmation."""

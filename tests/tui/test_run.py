@@ -169,3 +169,24 @@ async def test_closing_the_tui_stops_the_run_resumably(app: PmtLabApp, bench: An
         assert run is not None and run.status == "paused"  # offered for resume next time
         kinds = list(session.scalars(select(Event.kind).where(Event.run_id == run_id)))
     assert kinds[-2:] == ["devices.safe", "run.stopped"] and "run.aborted" not in kinds
+
+
+async def test_an_app_ended_from_outside_stops_the_run_resumably(
+    app: PmtLabApp, bench: Any
+) -> None:
+    """A closed browser tab (pmt-lab serve) or a SIGTERM ends the app without its quit
+    dialog: the run is stopped, resumable, never aborted by the cancelled worker."""
+    async with app.run_test(size=(100, 32)) as pilot:
+        await wait_for(pilot, lambda: app.station is not None, "the station")
+        await pilot.press("n")
+        await wait_for(pilot, lambda: isinstance(app.screen, PickDialog), "the sample list")
+        await pilot.press("enter")
+        await wait_for(pilot, lambda: dialog(app) is not None, "the first prompt")
+        run_id = app.model.run_id
+        app.exit()
+        await pilot.pause()
+    with bench.context.db.read() as session:
+        run = session.get(Run, run_id)
+        assert run is not None and run.status == "paused"
+        kinds = list(session.scalars(select(Event.kind).where(Event.run_id == run_id)))
+    assert kinds[-2:] == ["devices.safe", "run.stopped"] and "run.aborted" not in kinds
