@@ -259,6 +259,7 @@ def evaluation_fields(row: Evaluation) -> dict[str, Any]:
         "rms_deviation_mm": row.rms_deviation_mm,
         "shells": (row.shells or {}).get("shells", []),
         "files": dict(row.files or {}),
+        "chirality": row.chirality,
         "created_at": row.created_at.isoformat(),
     }
 
@@ -337,6 +338,7 @@ def store_evaluation(
             rms_deviation_mm=summary["rms_deviation_mm"],
             shells={"shells": summary["shells"]},
             files=hashes,
+            chirality=summary.get("chirality"),
             operator=actor.operator,
             station=actor.station,
         )
@@ -354,6 +356,7 @@ def store_evaluation(
                     "evaluation_id": row.id,
                     "target": target_label,
                     "mean_deviation_pct": row.mean_deviation_pct,
+                    "mirrored": bool((row.chirality or {}).get("mirrored", False)),
                 },
                 sample_id=sample_id,
             )

@@ -166,6 +166,8 @@ def _run(args: argparse.Namespace, storage: _Storage | None) -> int:
             f"pmt-lab: stored scan {stored['scan_id']} and evaluation "
             f"{stored['evaluation_id']} with sample {storage.label}\n"
         )
+    if result.chirality is not None and result.chirality.mirrored:
+        sys.stderr.write(f"pmt-lab: warning: {result.chirality.warning()}\n")
     if args.json:
         print(json.dumps(payload))
         return 0
@@ -208,6 +210,14 @@ def _print_summary(d: dict[str, Any]) -> None:
             f"pose check (differential evolution): {verdict}; {check['score_mm']:.4f} mm vs "
             f"ICP {check['icp_score_mm']:.4f} mm, poses {check['rotation_difference_deg']:.2f}°"
             f" / {check['translation_difference_mm']:.3f} mm apart"
+        )
+    mirror = d.get("chirality")
+    if mirror is not None:
+        verdict = "MIRRORED?" if mirror["mirrored"] else "not mirrored"
+        print(
+            f"mirror    {verdict}: the scan's mirror image fits with "
+            f"{mirror['mirror_mean_deviation_mm']:.3f} mm mean deviation "
+            f"(the scan: {mirror['direct_mean_deviation_mm']:.3f} mm)"
         )
     print(f"edge shells ({d['edge_metric']} distance from the free edge):")
     print(f"  {'from':>6} {'to':>6} {'n':>8} {'mean mm':>9} {'mean %':>8}")

@@ -154,6 +154,12 @@ def _print_sample(d: dict[str, Any]) -> None:
         f"mean {e['mean_deviation_mm']:.3f} mm ({e['mean_deviation_pct']:.2f} %), "
         f"max {e['max_deviation_mm']:.3f} mm ({e['max_deviation_pct']:.2f} %)"
     )
+    mirror = e.get("chirality") or {}
+    if mirror.get("mirrored"):
+        print(
+            f"warning     MIRRORED? the scan's mirror image fits the target far better "
+            f"({mirror['mirror_mean_deviation_mm']:.3f} mm mean deviation)"
+        )
     print("edge shells:")
     for sh in e["shells"]:
         pct = sh.get("mean_deviation_pct")

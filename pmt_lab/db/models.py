@@ -251,3 +251,6 @@ class Evaluation(_Recorded, Base):
     rms_deviation_mm: Mapped[float] = mapped_column(Float)
     shells: Mapped[dict[str, Any]] = mapped_column(default=dict)
     files: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    chirality: Mapped[dict[str, Any] | None] = mapped_column(default=None)
+    """The mirror-image check (``mirrored``, ``mirror_mean_deviation_mm``, …); NULL for
+    evaluations stored before it existed (migration 0003)."""

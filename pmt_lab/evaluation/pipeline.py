@@ -25,6 +25,7 @@ import trimesh
 from numpy.typing import NDArray
 
 from pmt_lab.errors import BadInputError
+from pmt_lab.evaluation.chirality import Chirality, check_mirror
 from pmt_lab.evaluation.closest import Backend, TriangleIndex
 from pmt_lab.evaluation.deviation import DeviationStats, deviation_stats, signed_deviation
 from pmt_lab.evaluation.meshes import ImportReport, check_scale, clean_mesh, load_mesh
@@ -83,12 +84,15 @@ class EvaluationResult:
       Wall time of the evaluation.
     timings : dict of str -> float
       Wall time per stage (``import``, ``register``, ``verify``, ``deviation``,
-      ``shells``), s. The target side (its import, closest-point index and free-edge
+      ``shells``, ``mirror``), s. The target side (its import, closest-point index and free-edge
       candidate lists) runs on a worker thread beside the scan's import and the
       registration, so part of its work is counted in those stages.
     cpu_timings : dict of str -> float
       CPU time of the process per stage (all threads), s; on a shared machine the
       steadier figure (not in `as_dict`, which stays the CLI's JSON).
+    chirality : Chirality or None
+      The mirror-image check (`pmt_lab.evaluation.chirality`); None when the pose was
+      given (no registration ran).
     """
 
     scan: ImportReport
@@ -107,6 +111,7 @@ class EvaluationResult:
     seconds: float
     timings: dict[str, float] = field(default_factory=dict)
     cpu_timings: dict[str, float] = field(default_factory=dict)
+    chirality: Chirality | None = None
 
     @property
     def diagonal_mm(self) -> float:
@@ -147,6 +152,7 @@ class EvaluationResult:
             "stats": s.as_dict(),
             "registration": self.registration.as_dict(),
             "pose_check": None if self.pose_check is None else self.pose_check.as_dict(),
+            "chirality": None if self.chirality is None else self.chirality.as_dict(),
             "scan": self.scan.as_dict(),
             "target": self.target.as_dict(),
             "seconds": self.seconds,
@@ -296,6 +302,10 @@ def evaluate(
                 f"{100.0 * tol.max_mean_deviation_fraction:g} %); is this a scan of this "
                 "sample?"
             )
+        mirror = None
+        if pose is None:
+            mirror = check_mirror(sv, sf, index, tv, tf, stats.mean_mm, diagonal, seed=seed)
+            lap("mirror")
         if edge_job is not None:
             edge = edge_job.result().distance(found.points, found.face)
         else:
@@ -333,4 +343,5 @@ def evaluate(
         seconds=seconds,
         timings=timings,
         cpu_timings=cpu_timings,
+        chirality=mirror,
     )

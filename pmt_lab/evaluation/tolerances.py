@@ -68,6 +68,12 @@ class Tolerances:
     verify_translation_fraction: float = 0.005
     #: ... and score difference (fraction of the ICP score) that counts as disagreement.
     verify_score_fraction: float = 0.05
+    #: The scan counts as the target's mirror image when its reflection's mean deviation
+    #: is at most this fraction of the scan's own ... (`pmt_lab.evaluation.chirality`)
+    mirror_ratio: float = 0.5
+    #: ... and lower by at least this fraction of the target's diagonal (0.2 %: 0.12 mm on
+    #: a 60 mm target, a few times a structured-light scanner's noise).
+    mirror_min_gain_fraction: float = 0.002
     #: Colour map range of the deviation maps, fraction of the diagonal: 0 % blue .. 5 % red.
     map_max_fraction: float = 0.05
     #: Width of the edge shells (mm).

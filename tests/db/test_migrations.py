@@ -41,7 +41,7 @@ def test_upgrade_from_empty_matches_the_models(db_url: str) -> None:
     engine = _engine(db_url)
     assert current_revision(engine) is None
     upgrade(engine)
-    assert current_revision(engine) == head_revision() == "0002"
+    assert current_revision(engine) == head_revision() == "0003"
     assert set(inspect(engine).get_table_names()) == TABLES
     with engine.connect() as conn:
         diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
@@ -81,7 +81,7 @@ def test_upgrade_between_revisions_keeps_data_and_downgrades(db_url: str) -> Non
     upgrade(engine, "base")
     assert set(inspect(engine).get_table_names()) <= {"alembic_version"}
     upgrade(engine)
-    assert current_revision(engine) == "0002"
+    assert current_revision(engine) == "0003"
     engine.dispose()
 
 
@@ -98,7 +98,7 @@ def test_open_database_backs_up_sqlite_before_migrating(tmp_path: Path) -> None:
         )
     engine.dispose()
     db = open_database(load_settings(overrides={"database.url": url}).settings)
-    assert current_revision(db.engine) == "0002"
+    assert current_revision(db.engine) == "0003"
     (backup,) = (tmp_path / "backups").glob("st-*-rev-0001.sqlite")
     with sqlite3.connect(backup) as raw:
         assert raw.execute("SELECT label FROM batch").fetchall() == [("B1",)]

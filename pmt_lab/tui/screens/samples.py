@@ -96,6 +96,9 @@ def sample_history(session: object, sample_id: int) -> str:
             if evaluation is not None
             else ""
         )
+        if evaluation is not None and (evaluation.chirality or {}).get("mirrored"):
+            mirror = evaluation.chirality["mirror_mean_deviation_mm"]  # type: ignore[index]
+            score += f" [b red]MIRRORED?[/] (mirror image fits with {mirror:.2f} mm)"
         lines.append(f"  scan {scan.id}, {scan.vertex_count} vertices{score}")
     return "\n".join(lines)
 
