@@ -442,8 +442,9 @@ def _check(
     w_min = min(widths) if widths else 0.0
     w_max = max(widths) if widths else 0.0
     # narrower than drawn means a rod was clipped; wider readings happen where rods
-    # meet at small angles, so only the lower bound is a failure
-    if widths and w_min < width_px - 2.0:
+    # meet at small angles, so only the lower bound is a failure (with the slack of the
+    # pixel grid, `RASTER_WIDTH_SLACK_PX`)
+    if widths and w_min < width_px - RASTER_WIDTH_SLACK_PX:
         failures.append(f"rod widths {w_min:.1f}–{w_max:.1f} px, expected {width_px:.1f} px")
     ring_closed = None
     if closed:
@@ -469,6 +470,16 @@ def _check(
         width_px=(w_min, w_max),
         ring_closed=ring_closed,
     )
+
+
+RASTER_WIDTH_SLACK_PX = 2.5
+"""How much narrower than drawn (pixels) a rod at full width may read before the raster
+check calls it clipped. Pillow's polygon fill leaves out pixels whose centres sit on the
+far edges (up to about 1 px of an oblique rod's thickness), and `_width_across` tests the
+pixel under each 0.25 px step, so each side may stop up to half a pixel diagonal early.
+Measured: a 0.25 mm rod on the Mono X 6K (7.27 px) at 21° reads 5.25 px at a midpoint on
+a pixel boundary (the default dome failed its raster check there with a 2.0 px slack). A
+clipped rod loses far more than 2.5 px."""
 
 
 def _width_across(pixels: NDArray[np.bool_], pts: FloatArray, mid: FloatArray) -> float:

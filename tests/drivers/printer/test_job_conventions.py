@@ -421,3 +421,16 @@ def test_profile_versions_match_uvtools_profiles() -> None:
     for profile in PROFILES.values():
         assert "UVtools PrusaSlicer/printer/Anycubic " in profile.exposure_limits.source
         assert profile.machine_name in profile.exposure_limits.source
+
+
+def test_calibration_pattern_cli_refuses_an_exposure_above_the_limit(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from pmt_lab.cli import main
+
+    out = tmp_path / "cal"
+    args = ["printer", "calibration-pattern", "--exposure", "200", "--out", str(out)]
+    assert main(args) == 2
+    err = capsys.readouterr().err
+    assert "outside 1–120 s" in err and "Traceback" not in err
+    assert not out.exists()  # refused before anything was written
