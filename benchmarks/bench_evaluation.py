@@ -40,14 +40,19 @@ def _target() -> trimesh.Trimesh:
     return synthetic.spherical_cap(BASE, HEIGHT, spacing=0.23)
 
 
-def _scan(target: trimesh.Trimesh, vertices: int = 1_000_000) -> trimesh.Trimesh:
-    """A film 4 % flatter than the target, rim lifted, rippled, noisy, in a random pose."""
+def _scan(
+    target: trimesh.Trimesh, vertices: int = 1_000_000, posed: bool = True
+) -> trimesh.Trimesh:
+    """A film 4 % flatter than the target, rim lifted, rippled, noisy, in a random pose
+    (in the target's frame if not ``posed``)."""
     spacing = 0.23 * np.sqrt(len(target.vertices) / vertices)
     dense = synthetic.spherical_cap(BASE, HEIGHT, spacing=spacing)
     v = np.array(dense.vertices)
     r = np.linalg.norm(v[:, :2], axis=1) / BASE
     v[:, 2] = 0.96 * v[:, 2] + 0.6 * r**4 + 0.25 * np.sin(v[:, 0] / 4.0)
     v += np.random.default_rng(0).normal(0.0, 0.03, v.shape)
+    if not posed:
+        return trimesh.Trimesh(v, dense.faces, process=False)
     pose = Pose(
         Rotation.from_euler("xyz", [20.0, -35.0, 50.0], degrees=True).as_matrix(),
         np.array([15.0, -7.0, 40.0]),

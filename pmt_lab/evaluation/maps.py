@@ -5,11 +5,12 @@ Files a technician and a paper need from an evaluation: a coloured PLY, PNG maps
 three views with a 0 % (blue) → 5 % (red) colour bar, the edge-shell profile as a plot
 and a CSV table, and the JSON summary.
 
-The PNG maps come from a small z-buffer renderer (orthographic; each face is sampled
-finely enough for the pixel grid, the nearest sample wins each pixel, shading by the
-face's angle to the viewer), so a million-vertex scan renders in seconds without an
-OpenGL context. matplotlib is used only through its object API with the Agg canvas:
-nothing here touches pyplot's global state or needs a display.
+The PNG maps come from a small z-buffer renderer (orthographic; every triangle is
+rasterised once at the pixel centres it covers, the nearest wins each pixel, shading by
+the face's angle to the viewer; :mod:`pmt_lab.evaluation.zbuffer`), so a million-vertex
+scan renders in well under a second a view without an OpenGL context. matplotlib is used
+only through its object API with the Agg canvas: nothing here touches pyplot's global
+state or needs a display.
 """
 
 from __future__ import annotations
@@ -157,6 +158,13 @@ def render_view(
 ) -> NDArray[np.float64]:
     """Render one orthographic view of a mesh coloured by a per-vertex value.
 
+    Each triangle is rasterised once into a z-buffer
+    (:func:`pmt_lab.evaluation.zbuffer.rasterise`): a pixel shows the triangle nearest the
+    viewer among those covering its centre, with the value interpolated linearly over it
+    at the centre, darkened by a shade that keeps hues legible on steep faces (two-sided
+    Lambert with the light at the eye, ``0.55 + 0.45 |cos|``, smoothed over each vertex's
+    triangles).
+
     Parameters
     ----------
     vertices : (n, 3) float
@@ -185,57 +193,14 @@ def render_view(
     """
     from matplotlib import colormaps
 
-    cam = (np.asanyarray(vertices, dtype=np.float64) - center) @ view.T
-    f = np.asanyarray(faces, dtype=np.int64)
-    val = np.asanyarray(values, dtype=np.float64)
-    tri = cam[f]
-    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    length = np.linalg.norm(normal, axis=1)
-    facing = np.abs(normal[:, 2]) / np.where(length > 0, length, 1.0)
-    shade = 0.55 + 0.45 * facing  # two-sided Lambert, light at the eye; keeps hues legible
-    edge_px = scale * np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2).max(axis=1)
-    # Vertex samples alone leave no holes where edges are under a pixel; longer faces
-    # get a barycentric grid with steps of at most 0.9 px.
-    level = np.clip(np.ceil(edge_px / 0.9), 1, 40).astype(np.int64)
+    from pmt_lab.evaluation.zbuffer import rasterise
 
-    # Every vertex is one sample (shaded like its faces on average); faces larger than
-    # a pixel are sampled on a barycentric grid fine enough to leave no holes.
-    count = np.bincount(f.ravel(), minlength=len(cam)).astype(np.float64)
-    vertex_shade = np.bincount(f.ravel(), weights=np.repeat(shade, 3), minlength=len(cam))
-    vertex_shade = np.where(count > 0, vertex_shade / np.maximum(count, 1.0), 1.0)
-    referenced = count > 0
-    xs, ys, zs = [cam[referenced, 0]], [cam[referenced, 1]], [cam[referenced, 2]]
-    vs, ss = [val[referenced]], [vertex_shade[referenced]]
-    for s in np.unique(level[level > 1]):
-        group = np.flatnonzero(level == s)
-        i, j = np.meshgrid(np.arange(s + 1), np.arange(s + 1))
-        keep = i + j <= s
-        w = np.column_stack([1.0 - (i[keep] + j[keep]) / s, i[keep] / s, j[keep] / s])
-        pts = np.einsum("kc,gcd->gkd", w, tri[group])  # (g, k, 3)
-        vals = val[f[group]] @ w.T  # (g, k)
-        xs.append(pts[..., 0].ravel())
-        ys.append(pts[..., 1].ravel())
-        zs.append(pts[..., 2].ravel())
-        vs.append(vals.ravel())
-        ss.append(np.repeat(shade[group], len(w)))
-    x, y, z = np.concatenate(xs), np.concatenate(ys), np.concatenate(zs)
-    v, sh = np.concatenate(vs), np.concatenate(ss)
-    col = np.floor(x * scale + size / 2.0).astype(np.int64)
-    row = np.floor(size / 2.0 - y * scale).astype(np.int64)
-    inside = (col >= 0) & (col < size) & (row >= 0) & (row < size)
-    key = (row * size + col)[inside]
-    depth = z[inside]
-    # Per pixel, the sample nearest the viewer first: one float sort on pixel index plus
-    # a depth fraction in [0, 1) (nearest = smallest fraction).
-    span = float(depth.max() - depth.min()) if len(depth) else 1.0
-    fraction = (
-        (depth.max() - depth) / (span * (1.0 + 1e-9) if span > 0 else 1.0) if len(depth) else depth
-    )
-    order = np.argsort(key + 0.999 * fraction, kind="stable")
-    first = order[np.r_[True, key[order][1:] != key[order][:-1]]]
+    cam = (np.asanyarray(vertices, dtype=np.float64) - center) @ view.T
+    value, shade = rasterise(cam, np.asanyarray(values), np.asanyarray(faces), scale, size)
+    drawn = np.flatnonzero(np.isfinite(shade))
     image = np.ones((size * size, 3))
-    rgb = colormaps[cmap](np.clip(v[inside][first] / vmax, 0.0, 1.0))[:, :3]
-    image[key[first]] = rgb * sh[inside][first][:, None]
+    rgb = colormaps[cmap](np.clip(value[drawn] / vmax, 0.0, 1.0))[:, :3]
+    image[drawn] = rgb * shade[drawn, None]
     return image.reshape(size, size, 3)
 
 

@@ -191,67 +191,14 @@ def _load_stl_triangles(path: Path) -> trimesh.Trimesh | None:
     return trimesh.Trimesh(vertices=v, faces=f, process=False, validate=False)
 
 
-def _row_keys(rows: NDArray[np.int64]) -> NDArray[np.int64]:
-    """A 64-bit hash of each integer row (equal rows, equal keys; rarely the converse)."""
-    with np.errstate(over="ignore"):
-        key = rows[:, 0] * np.int64(0x9E3779B97F4A7C15 - (1 << 64)) + rows[:, 1]
-        return np.asarray(key * np.int64(0x632BE59BD9B4E019) + rows[:, 2], dtype=np.int64)
-
-
-def _referenced(faces: NDArray[np.int64], n: int) -> NDArray[np.bool_]:
-    """(n,) bool: which of ``n`` vertices some face uses."""
-    referenced = np.zeros(n, dtype=bool)
-    referenced[faces] = True
-    return referenced
-
-
 def _merged(
     vertices: NDArray[np.float64], faces: NDArray[np.int64]
 ) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
-    """Coincident vertices merged exactly as ``trimesh.Trimesh.merge_vertices`` does.
+    """Coincident vertices merged exactly as ``trimesh.Trimesh.merge_vertices`` does (one
+    pass over a hash table: :func:`pmt_lab.evaluation.corners.merge_vertices`)."""
+    from pmt_lab.evaluation.corners import merge_vertices
 
-    trimesh groups vertices by their coordinates rounded to ``trimesh.tol.merge``. When
-    every vertex is referenced and no two rounded rows are equal (an indexed PLY or OBJ)
-    the merge changes nothing, which a hash of the rounded rows shows in one sort
-    (distinct hashes mean distinct rows). Otherwise (an STL repeats every corner) the
-    same sort gives trimesh's result, checked row by row.
-    """
-    digits = trimesh.util.decimal_to_digits(trimesh.tol.merge)
-    rows = (vertices * (10**digits)).round().astype(np.int64)
-    referenced = _referenced(faces, len(vertices))
-    ref = None if referenced.all() else np.flatnonzero(referenced)
-    r = rows if ref is None else rows[ref]
-    key = _row_keys(r)
-    order = np.argsort(key)
-    sorted_key = key[order]
-    same = sorted_key[1:] == sorted_key[:-1]
-    if ref is None and not same.any():
-        return vertices, faces
-    # trimesh keeps, of the referenced vertices, the first occurrence of each distinct
-    # rounded row, in order of first occurrence, and renumbers the faces; that outcome
-    # does not depend on how equal rows are found. They are found here by the sort of
-    # the row keys (trimesh sorts the rows as opaque records, ten times slower); equal
-    # keys must hold equal rows, else (a hash collision) trimesh does the merge itself.
-    for column in range(3):
-        c = r[:, column][order]
-        if ((c[1:] != c[:-1]) & same).any():
-            work = trimesh.Trimesh(vertices=vertices, faces=faces, process=False, validate=False)
-            work.merge_vertices(merge_tex=True, merge_norm=True)
-            return (
-                np.asarray(work.vertices, dtype=np.float64),
-                np.asarray(work.faces, dtype=np.int64),
-            )
-    new = np.r_[True, ~same]
-    starts = np.flatnonzero(new)
-    group = np.cumsum(new) - 1  # group of each sorted position
-    first = np.minimum.reduceat(order, starts)  # first occurrence of each group
-    by_first = np.argsort(first)
-    rank = np.empty(len(first), dtype=np.int64)
-    rank[by_first] = np.arange(len(first))
-    kept = first[by_first] if ref is None else ref[first[by_first]]
-    inverse = np.zeros(len(vertices), dtype=np.int64)
-    inverse[order if ref is None else ref[order]] = rank[group]
-    return vertices[kept], inverse[faces]
+    return merge_vertices(vertices, faces)
 
 
 def clean_mesh(

@@ -159,7 +159,7 @@ def test_fast_import_paths_give_what_trimesh_gives(tmp_path: Path, suffix: str) 
     np.testing.assert_array_equal(np.asarray(cleaned.faces), ref_f)
 
 
-def test_merge_shortcut_defers_to_trimesh_for_duplicates_and_unreferenced() -> None:
+def test_merge_equals_trimesh_for_duplicates_and_unreferenced() -> None:
     dome = synthetic.spherical_cap(spacing=1.5)
     v = np.vstack([dome.vertices, dome.vertices[:5] + 1e-12, [[99.0, 99.0, 99.0]]])
     f = np.array(dome.faces)
@@ -181,29 +181,3 @@ def test_face_areas_equal_the_cross_product_formula() -> None:
     cross = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     expected = 0.5 * np.linalg.norm(cross, axis=1)
     np.testing.assert_allclose(face_areas(vertices, faces), expected, rtol=1e-14, atol=0)
-
-
-def test_merge_falls_back_to_trimesh_on_a_key_collision(
-    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
-    """Equal row keys that hold different rows (forced here by a key of x alone) are not
-    merged: trimesh's own merge takes over and the result is still trimesh's."""
-    from pmt_lab.evaluation import meshes
-
-    dome = synthetic.spherical_cap(spacing=1.5)
-    path = _write(dome, tmp_path / "dome.stl")
-    raw = load_mesh(path)
-    ref_v, ref_f = _trimesh_clean_reference(raw)
-    monkeypatch.setattr(meshes, "_row_keys", lambda rows: rows[:, 0].copy())
-    calls: list[int] = []
-    merge = trimesh.Trimesh.merge_vertices
-
-    def counted(self: trimesh.Trimesh, **kwargs: bool) -> None:
-        calls.append(1)
-        merge(self, **kwargs)
-
-    monkeypatch.setattr(trimesh.Trimesh, "merge_vertices", counted)
-    cleaned, _ = clean_mesh(raw)
-    assert calls == [1]
-    np.testing.assert_array_equal(np.asarray(cleaned.vertices), ref_v)
-    np.testing.assert_array_equal(np.asarray(cleaned.faces), ref_f)
