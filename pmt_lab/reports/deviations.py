@@ -2,7 +2,8 @@
 
 One row per stored evaluation: sample, target, perimeter treatment (from the sample's
 design), mean and max deviation in mm and % of the target's bounding-box diagonal, and
-the mean deviation in the 2 mm shells from the free edge.
+the mean deviation in the 2 mm shells from the free edge; a specimen whose scan is the
+target's mirror image is marked (``mirrored``; "MIRRORED?" beside the label in text/CSV).
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ class SpecimenDeviation:
     max_pct: float
     shells_pct: tuple[float | None, ...]
     """Mean deviation per 2 mm edge shell, %, rim first."""
+    mirrored: bool = False
+    """The evaluation found the scan to be the target's mirror image (its chirality)."""
 
 
 def specimen_deviations(session: Session) -> list[SpecimenDeviation]:
@@ -52,6 +55,7 @@ def specimen_deviations(session: Session) -> list[SpecimenDeviation]:
                 evaluation.max_deviation_mm,
                 evaluation.max_deviation_pct,
                 tuple(s.get("mean_deviation_pct") for s in shells),
+                bool((evaluation.chirality or {}).get("mirrored", False)),
             )
         )
     return out

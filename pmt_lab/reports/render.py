@@ -127,7 +127,7 @@ def _deviation_rows(rows: list[SpecimenDeviation]) -> list[DeviationRow]:
 
     return [
         DeviationRow(
-            r.sample,
+            f"{r.sample} MIRRORED?" if r.mirrored else r.sample,
             r.target,
             r.perimeter,
             r.mean_mm,
@@ -158,5 +158,5 @@ def deviations_csv(rows: list[SpecimenDeviation]) -> str:
 
 def deviations_json(rows: list[SpecimenDeviation]) -> str:
     """``{"specimens": [{sample, target, perimeter, mean_mm, mean_pct, max_mm, max_pct,
-    shells_pct}]}``."""
+    shells_pct, mirrored}]}``."""
     return json.dumps({"specimens": [asdict(r) for r in rows]})

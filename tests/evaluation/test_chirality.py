@@ -144,3 +144,5 @@ def test_stored_evaluation_keeps_the_verdict_and_the_sample_panel_marks_it(
             assert "MIRRORED?" in sample_history(session, sample.id)
     finally:
         db.dispose()
+    assert main(["report", "deviations", "--db", url]) == 0
+    assert "S-01 MIRRORED?" in capsys.readouterr().out
