@@ -24,7 +24,7 @@ import contextlib
 import logging
 from collections.abc import AsyncIterator, Awaitable, Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Any, ClassVar, Protocol, TypeVar
+from typing import Any, ClassVar, Literal, Protocol, TypeVar
 
 from pydantic import BaseModel
 
@@ -249,9 +249,11 @@ class StepContext:
         await self.event("operator.chose", key=key, choice=answer)
         return answer
 
-    async def enter_text(self, key: str, text: str) -> str:
-        """Ask for a short text (a reason), and record it."""
-        request = TextRequest(key, text)
+    async def enter_text(
+        self, key: str, text: str, *, value: str = "", kind: Literal["text", "file"] = "text"
+    ) -> str:
+        """Ask for a short text (a reason, a file's path), and record it."""
+        request = TextRequest(key, text, value=value, kind=kind)
         answer = await self.ask(self.operator.enter_text(request), request)
         await self.event("operator.entered", key=key, text=answer)
         return answer

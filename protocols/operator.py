@@ -15,7 +15,7 @@ import inspect
 import math
 from collections.abc import Awaitable, Callable, Mapping, Sequence
 from dataclasses import dataclass, field
-from typing import Protocol
+from typing import Literal, Protocol
 
 
 class OperatorDeclined(Exception):
@@ -68,6 +68,10 @@ class TextRequest:
     key: str
     text: str
     min_length: int = 3
+    value: str = ""
+    """What the answer field starts with (the path tried last time, to correct it)."""
+    kind: Literal["text", "file"] = "text"
+    """``file``: the answer is a path to an existing file (a face may offer a picker)."""
 
 
 @dataclass(frozen=True)

@@ -10,7 +10,9 @@ said so in its docstring) and a validated range. Protocols never import a user i
 
 from __future__ import annotations
 
+import asyncio
 import logging
+from pathlib import Path
 from typing import Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
@@ -65,6 +67,9 @@ class PMTParameters(BaseModel):
     """How often the irradiance is read during the post-cure."""
     scan: bool = True
     """Ask for the scan file after the post-cure."""
+    exposure_pattern: Literal["design", "calibration"] = "design"
+    """What the LCD exposes: the sample's design, or the printer's calibration pattern (a
+    run chosen explicitly without a design)."""
 
     @model_validator(mode="after")
     def _check(self) -> Self:
@@ -449,6 +454,10 @@ class PostCureStep(Step):
         )
 
 
+def _is_file(path: str) -> bool:
+    return Path(path).expanduser().is_file()
+
+
 class ScanStep(Step):
     """Ask for the scan (STL) of the cured film and evaluate it against the target."""
 
@@ -461,15 +470,29 @@ class ScanStep(Step):
         if not _params(ctx).scan:
             await ctx.event("scan.skipped", reason="scan disabled for this run")
             return
+        evaluator = _devices(ctx).evaluator
         if "scan_file" not in ctx.data:
-            path = await ctx.enter_text("scan/file", "Scan the film and give the STL file's path")
+            tried = str(ctx.data.get("scan_file_tried", ""))
+            path = await ctx.enter_text(
+                "scan/file", "Scan the film and give the STL file's path", value=tried, kind="file"
+            )
+            if evaluator is not None and not await asyncio.to_thread(_is_file, path):
+                # a retry asks again, the path given kept to be corrected
+                await ctx.checkpoint(scan_file_tried=path)
+                raise FileNotFoundError(f"scan file {path} does not exist")
             await ctx.checkpoint(scan_file=path)
             await ctx.event("scan.named", file=path)
-        evaluator = _devices(ctx).evaluator
         if evaluator is None:
             await ctx.event("evaluation.skipped", reason="no target to compare the scan with")
             return
-        summary = await evaluator.evaluate_scan(str(ctx.data["scan_file"]))
+        path = str(ctx.data["scan_file"])
+        try:
+            summary = await evaluator.evaluate_scan(path)
+        except Exception:
+            # not a mesh, not this film…: the retry asks for the file again, pre-filled
+            ctx.data.pop("scan_file", None)
+            await ctx.checkpoint(scan_file_tried=path)
+            raise
         keys = (
             "evaluation_id",
             "diagonal_mm",

@@ -137,6 +137,8 @@ class PmtLabApp(App[None]):
         self._station_closing = asyncio.Event()
         self._station_open = asyncio.Event()
         self._progress_pending = False
+        self._executing = False
+        """Whether the protocol worker is executing ``active_run`` (a stopped run is not)."""
 
     # -- station lifetime -------------------------------------------------------------
 
@@ -313,10 +315,16 @@ class PmtLabApp(App[None]):
                 for run, label in rows
             ]
 
-    @work(group="resume", exit_on_error=False)
-    async def _offer_resume(self) -> None:
+    @work(group="resume", exclusive=True, exit_on_error=False)
+    async def _offer_resume(self, asked: bool = False) -> None:
+        if self.run_active():
+            if asked:
+                self.notify("a run is already active", severity="warning")
+            return
         rows = await asyncio.to_thread(self._unfinished_runs)
-        if not rows or self.active_run is not None:
+        if not rows:
+            if asked:
+                self.notify("no unfinished run on this station")
             return
         run_id = await self.push_screen_wait(
             PickDialog(
@@ -330,19 +338,35 @@ class PmtLabApp(App[None]):
             await self.resume_run(run_id)
 
     def run_active(self) -> bool:
-        """Whether a run is executing now."""
-        return self.active_run is not None and self.active_run.status not in FINISHED
+        """Whether a run is executing now (a stopped run waits to be resumed: not active)."""
+        return (
+            self.active_run is not None
+            and self._executing
+            and self.active_run.status not in FINISHED
+        )
 
-    def _prepare_station(self, sample_id: int | None) -> Station:
+    def action_resume_run(self) -> None:
+        """Offer this station's unfinished runs (stopped, paused, killed) for resume."""
+        self._offer_resume(asked=True)
+
+    def sample_design(self, sample_id: int) -> int | None:
+        """The design attached to ``sample_id``, if any."""
+        with self.context.db.read() as session:
+            sample = session.get(Sample, sample_id)
+            return sample.design_id if sample is not None else None
+
+    def _prepare_station(self, sample_id: int | None, pattern: str = "design") -> Station:
         station = self.station
         if station is None:
             raise RuntimeError(self.station_error or "the station is not open")
-        design_id = None
-        if sample_id is not None:
-            with self.context.db.read() as session:
-                sample = session.get(Sample, sample_id)
-                design_id = sample.design_id if sample is not None else None
-        bitmap, target = load_bitmap(self.context, design_id)
+        design_id = self.sample_design(sample_id) if sample_id is not None else None
+        bitmap: NDArray[np.bool_] | None
+        if pattern == "calibration":
+            from pmt_lab.drivers.printer.calibration import calibration_pattern
+
+            bitmap, target = calibration_pattern(station.printer.profile).design, ""
+        else:
+            bitmap, target = load_bitmap(self.context, design_id)
         station.printer.bitmap = bitmap
         station.evaluator = None
         if sample_id is not None and target and self.context.evaluator_for is not None:
@@ -355,16 +379,36 @@ class PmtLabApp(App[None]):
             sample = session.get(Sample, run.sample_id) if run and run.sample_id else None
             return sample.label if sample is not None else ""
 
-    async def start_run(self, sample_id: int) -> ProtocolRun | None:
-        """Create a PMT run for ``sample_id`` and execute it in the protocol worker."""
+    async def start_run(
+        self, sample_id: int, *, calibration: bool = False, params: Any = None
+    ) -> ProtocolRun | None:
+        """Create a PMT run for ``sample_id`` and execute it in the protocol worker.
+
+        A sample without a design is refused unless ``calibration`` says to expose the
+        printer's calibration pattern instead (recorded in the run's parameters).
+        """
         if self.run_active():
             self.notify("a run is already active", severity="warning")
             return None
-        station = await asyncio.to_thread(self._prepare_station, sample_id)
+        design_id = await asyncio.to_thread(self.sample_design, sample_id)
+        if design_id is None and not calibration:
+            self.notify(
+                "this sample has no design: attach one on the Samples screen (3), or choose "
+                "the calibration pattern",
+                severity="error",
+            )
+            return None
+        params = params if params is not None else self.context.params
+        if calibration:
+            params = type(params).model_validate(
+                {**params.model_dump(), "exposure_pattern": "calibration"}
+            )
+        pattern = str(getattr(params, "exposure_pattern", "design"))
+        station = await asyncio.to_thread(self._prepare_station, sample_id, pattern)
         self.operator = TuiOperator(self, self._hands(station))
         run = ProtocolRun.create(
             self.context.protocol,
-            self.context.params,
+            params,
             self.context.db,
             self.context.actor,
             sample_id,
@@ -383,7 +427,8 @@ class PmtLabApp(App[None]):
         with self.context.db.read() as session:
             row = session.get(Run, run_id)
             sample_id = row.sample_id if row is not None else None
-        station = await asyncio.to_thread(self._prepare_station, sample_id)
+            pattern = str((row.parameters or {}).get("exposure_pattern", "design")) if row else ""
+        station = await asyncio.to_thread(self._prepare_station, sample_id, pattern)
         hands = self._hands(station)
         self.operator = TuiOperator(self, hands)
         run = ProtocolRun.open(
@@ -405,6 +450,7 @@ class PmtLabApp(App[None]):
 
     def _begin(self, run: ProtocolRun) -> None:
         self.active_run = run
+        self._executing = True
         self.model = RunModel.of(run, self._sample_label(run.run_id))
         run.listeners.append(self._listen)
         if self.context.notifier is not None:
@@ -422,6 +468,9 @@ class PmtLabApp(App[None]):
             logger.exception("run %s failed", run.run_id)
             status = "failed"
             self.model.message = f"{type(exc).__name__}: {exc}"
+        finally:
+            if self.active_run is run:
+                self._executing = False
         self.post_message(RunFinished(run.run_id, status, run.state.message))
 
     def _listen(self, event: EngineEvent) -> None:
@@ -496,7 +545,12 @@ class PmtLabApp(App[None]):
         self.run_revision += 1
 
     def pause_or_resume(self) -> None:
-        """Pause the run at its next pause point, or let a paused run go on."""
+        """Pause the run at its next pause point, or let a paused run go on (a stopped
+        run is opened again where it stopped)."""
+        stopped = self.active_run
+        if stopped is not None and not self.run_active() and stopped.status == "paused":
+            self._resume_stopped(stopped.run_id)
+            return
         if not self.run_active() or self.active_run is None:
             return
         if self.active_run.status == "paused":
@@ -504,10 +558,19 @@ class PmtLabApp(App[None]):
         else:
             self.active_run.pause()
 
+    @work(group="resume", exclusive=True, exit_on_error=False)
+    async def _resume_stopped(self, run_id: int) -> None:
+        await self.resume_run(run_id)
+
     def action_pause_run(self) -> None:
-        """F5, from any screen or prompt: pause after the current prompt or tick; resume."""
+        """F5, from any screen or prompt: pause after the current prompt or tick; resume
+        (a stopped run too)."""
+        stopped = self.active_run
+        if stopped is not None and not self.run_active() and stopped.status == "paused":
+            self.pause_or_resume()
+            return
         if not self.run_active():
-            self.notify("no active run")
+            self.notify("no active run: r offers unfinished runs for resume")
             return
         in_uv = self.active_run is not None and self.active_run.uv is not None
         self.pause_or_resume()

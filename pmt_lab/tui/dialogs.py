@@ -12,6 +12,7 @@ from __future__ import annotations
 import logging
 import math
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import TypeVar
 
 from textual import on
@@ -19,7 +20,7 @@ from textual.app import ComposeResult
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.screen import ModalScreen
-from textual.widgets import Button, Input, Label, OptionList, Select, Static
+from textual.widgets import Button, DirectoryTree, Input, Label, OptionList, Select, Static
 from textual.widgets.option_list import Option
 
 from pmt_lab.protocols.operator import Choice, Confirmation, MeasurementRequest, TextRequest
@@ -197,6 +198,26 @@ class TextDialog(InputDialog):
             return None
 
         super().__init__("Enter text", request.text, key=request.key, validate=check, value=value)
+
+
+class FileDialog(TextDialog):
+    """A file's path: typed (kept when it was wrong) or picked in the folder tree below."""
+
+    def __init__(self, request: TextRequest, value: str = "") -> None:
+        super().__init__(request, value)
+        start = Path(value).expanduser().parent if value else Path.cwd()
+        self.start = start if start.is_dir() else Path.cwd()
+
+    def compose_body(self) -> ComposeResult:
+        yield from super().compose_body()
+        yield Static("or pick it (Tab to the tree, Enter on a file):", classes="dialog-hint")
+        yield DirectoryTree(self.start, id="picker")
+
+    @on(DirectoryTree.FileSelected)
+    def _picked_file(self, event: DirectoryTree.FileSelected) -> None:
+        answer = self.query_one("#answer", Input)
+        answer.value = str(event.path)
+        answer.focus()
 
 
 class MeasureDialog(_Dialog[float]):

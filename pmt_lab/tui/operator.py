@@ -24,7 +24,13 @@ from pmt_lab.protocols.operator import (
     TextRequest,
     Warning_,
 )
-from pmt_lab.tui.dialogs import ChoiceDialog, ConfirmDialog, MeasureDialog, TextDialog
+from pmt_lab.tui.dialogs import (
+    ChoiceDialog,
+    ConfirmDialog,
+    FileDialog,
+    MeasureDialog,
+    TextDialog,
+)
 
 if TYPE_CHECKING:
     from pmt_lab.tui.app import PmtLabApp
@@ -33,6 +39,9 @@ if TYPE_CHECKING:
 logger = logging.getLogger(__name__)
 
 T = TypeVar("T")
+
+#: Dialogs that are the protocol's own prompts (a prompt never waits for one of these).
+PROMPTS = (ChoiceDialog, ConfirmDialog, MeasureDialog, TextDialog)
 
 
 class TuiOperator:
@@ -61,8 +70,9 @@ class TuiOperator:
             if not answer.done():
                 answer.set_result(value)
 
+        await self._wait_for_other_dialog()
         if self.app.current_mode != "run":
-            await self.app.switch_mode("run")
+            await self.app.switch_mode("run")  # the prompt brings its screen forward
         self.app.push_screen(screen, callback=dismissed)
         self.app.prompt_shown(key)
         try:
@@ -74,6 +84,28 @@ class TuiOperator:
         if value is None:
             raise OperatorDeclined(f"{key}: not now")
         return value
+
+    async def _wait_for_other_dialog(self) -> None:
+        """While the technician is in a dialog of their own (a form, a question), the
+        prompt waits: it must not take keys typed for that dialog."""
+        other = self.app.screen
+        if not isinstance(other, ModalScreen) or isinstance(other, PROMPTS):
+            return
+        self.app.notify(
+            "the run is waiting for you: finish or close this dialog to see its prompt",
+            severity="warning",
+        )
+        closed = asyncio.Event()
+
+        def check() -> None:
+            if not (other.is_attached and self.app.screen is other):
+                closed.set()
+
+        timer = self.app.set_interval(0.05, check)  # wall time: the technician's
+        try:
+            await closed.wait()
+        finally:
+            timer.stop()
 
     async def confirm(self, request: Confirmation) -> None:
         """Show the instruction; on a simulated bench, act it out once confirmed."""
@@ -92,14 +124,25 @@ class TuiOperator:
         return request.check(float(value))
 
     async def choose(self, request: Choice) -> str:
-        """Ask for one of the options; a choice cannot be put off (Esc asks again)."""
+        """Ask for one of the options. Esc puts the decision off: the engine stops the run,
+        devices safe, resumable (``F5`` or ``r`` goes on). Only "the devices could not be
+        made safe" cannot be put off (the lamp may be on): Esc asks again."""
         while True:
             try:
                 return str(await self._ask(request.key, ChoiceDialog(request)))
             except OperatorDeclined:
-                self.app.notify("choose one of the options (F8 aborts the run)")
+                if not request.key.startswith("safe_state/"):
+                    raise
+                self.app.notify(
+                    "the lamp may be on: switch it off at its controller, then choose",
+                    severity="error",
+                )
 
     async def enter_text(self, request: TextRequest) -> str:
         """Ask for a short text; a simulated bench may offer one (its scan's path)."""
         offered = await self.hands.suggested_text(request) if self.hands is not None else None
-        return str(await self._ask(request.key, TextDialog(request, offered or "")))
+        value = request.value or offered or ""  # a path that failed is kept to be corrected
+        dialog = (
+            FileDialog(request, value) if request.kind == "file" else TextDialog(request, value)
+        )
+        return str(await self._ask(request.key, dialog))

@@ -205,7 +205,8 @@ async def test_fault_mid_postcure_the_lamp_is_off_while_the_dialog_asks(
         await wait_for(pilot, lambda: isinstance(dialog(app), ChoiceDialog), "the fault")
         assert dialog(app).key == "fault/postcure"
         assert [on for _, on in lamp_log(app)] == [True, False]
-        assert app.uv == "" and app.model.status == "paused"
+        await wait_for(pilot, lambda: app.model.status == "paused", "the paused status")
+        assert app.uv == ""
         await pilot.press("2")  # abort
         await wait_for(pilot, lambda: app.model.status == "aborted", "the abort")
         await app.close_station()

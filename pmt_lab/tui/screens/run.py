@@ -45,6 +45,7 @@ class RunScreen(PmtScreen):
     BINDINGS: ClassVar[list[BindingType]] = [
         Binding("n", "new_run", "New run"),
         Binding("p", "pause", "Pause/Resume"),
+        Binding("r", "resume", "Resume run"),
         Binding("a", "abort", "Abort"),
     ]
 
@@ -142,6 +143,10 @@ class RunScreen(PmtScreen):
         """Pause at the next pause point, or resume a paused run."""
         self.pmt.action_pause_run()
 
+    def action_resume(self) -> None:
+        """Offer the station's unfinished runs for resume."""
+        self.pmt.action_resume_run()
+
     def action_abort(self) -> None:
         """Abort after a confirmation."""
         self.pmt.action_abort_run()
@@ -187,5 +192,24 @@ class RunScreen(PmtScreen):
         sample_id = await self.app.push_screen_wait(
             PickDialog("New run", "Run the PMT protocol on which sample?", rows)
         )
-        if sample_id is not None:
-            await self.pmt.start_run(sample_id)
+        if sample_id is None:
+            return
+        calibration = False
+        if await asyncio.to_thread(self.pmt.sample_design, sample_id) is None:
+            answer = await self.app.push_screen_wait(
+                PickDialog(
+                    "No design",
+                    "This sample has no design, so there is nothing to expose. Attach a "
+                    "design on the Samples screen (3) first, or expose the printer's "
+                    "calibration pattern (no evaluation against a target).",
+                    [
+                        (0, "cancel: attach a design first"),
+                        (1, "expose the calibration pattern"),
+                    ],
+                )
+            )
+            if answer != 1:
+                self.notify("no run started: attach a design on the Samples screen (3)")
+                return
+            calibration = True
+        await self.pmt.start_run(sample_id, calibration=calibration)
