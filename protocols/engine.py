@@ -96,8 +96,11 @@ class UvPhase:
 
     what: str
     task: asyncio.Task[Any]
-    source_off: Callable[[], Awaitable[dict[str, Any]]]
-    """Switch the source off and verify it; return what was verified (for the record)."""
+    source_off: Callable[[bool], Awaitable[dict[str, Any]]]
+    """Switch the source off and verify it; return what was verified (for the record).
+    Its argument says whether the operator may be asked to help (a pause or a fault:
+    the run goes on with them; not when the run is being stopped or aborted, perhaps
+    by a program that is exiting, where nobody may answer)."""
     dose: Callable[[], tuple[dict[str, Any], MeasurementRecord | None]]
     """The dose (or exposure time) delivered until the source went off: the event's
     payload and the reading to store with it (if any)."""
@@ -299,7 +302,7 @@ class StepContext:
         self,
         what: str,
         *,
-        source_off: Callable[[], Awaitable[dict[str, Any]]],
+        source_off: Callable[[bool], Awaitable[dict[str, Any]]],
         dose: Callable[[], tuple[dict[str, Any], MeasurementRecord | None]],
     ) -> AsyncIterator[None]:
         """A phase with a UV source on: a pause ends it at once, source off first.
@@ -330,17 +333,17 @@ class StepContext:
             why = phase.interrupt or (
                 "stopped or aborted" if cancelled else f"{type(exc).__name__}: {exc}"
             )
-            await self._end_uv(phase, why)
+            await self._end_uv(phase, why, ask=phase.interrupt is not None or not cancelled)
             if phase.interrupt is not None and cancelled:
                 raise UvInterrupted(f"{what}: {why}") from None
             raise
         finally:
             run.uv = None
 
-    async def _end_uv(self, phase: UvPhase, why: str) -> None:
+    async def _end_uv(self, phase: UvPhase, why: str, *, ask: bool) -> None:
         """Source off (verified), then the record of the interrupted dose."""
         try:
-            verified = await phase.source_off()
+            verified = await phase.source_off(ask)
         except Exception as exc:  # the engine's safe state asks the operator next
             logger.error("run %s: %s: source off failed: %s", self._run.run_id, phase.what, exc)
             verified = {"source_off_error": f"{type(exc).__name__}: {exc}"}

@@ -223,10 +223,12 @@ class ExposureStep(Step):
         await ctx.checkpoint(started_at=started, started_wall=ctx.clock.now().isoformat())
         cut = {"at": started}
 
-        async def lcd_off() -> dict[str, object]:
+        async def lcd_off(ask: bool) -> dict[str, object]:
             cut["at"] = ctx.clock.monotonic()
             if await _devices(ctx).printer.stop_exposure():
                 return {"printer_stopped": True, "lcd_dark_confirmed": True}
+            if not ask:  # stopped or aborted: the face warns (the LCD may still be lit)
+                return {"printer_stopped": False, "lcd_dark_confirmed": False}
             # a printer started from its touchscreen is stopped there: the person says so
             try:
                 await ctx.confirm_now(
@@ -401,7 +403,7 @@ class PostCureStep(Step):
         await ctx.mark_irreversible("lamp on")
         lit = {"since": ctx.clock.monotonic(), "value": 0.0, "off_at": ctx.clock.monotonic()}
 
-        async def lamp_off() -> dict[str, object]:
+        async def lamp_off(ask: bool) -> dict[str, object]:
             await devices.lamp.switch_off()  # read back from the controller, or raises
             lit["off_at"] = ctx.clock.monotonic()
             return {"lamp_off_verified": True}

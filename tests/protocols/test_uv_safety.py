@@ -271,14 +271,16 @@ async def test_stop_or_abort_mid_uv_puts_the_source_off_and_records_it(
     bench.listen(run, _at_progress(phase, 50.0, end))
     status = await run.execute()
     assert status == ("paused" if how == "stop" else "aborted")
-    assert not bench.lamp.on and not bench.lcd_lit
+    assert not bench.lamp.on
     (cut,) = [e for e in _step_events(db, run.run_id, phase) if e.kind == "uv.interrupted"]
     assert cut.payload["why"] == "stopped or aborted"
     if phase == "postcure":
         assert cut.payload["dose_j"] == pytest.approx(1.0)
         assert _doses(db, run.run_id) == [(1.0, "interrupted (stopped or aborted)")]
     else:
-        assert cut.payload["exposed_s"] == 50.0 and "exposure/stop" in operator.keys()
+        # nobody may be there to answer (a program exiting): not asked, not confirmed
+        assert cut.payload["exposed_s"] == 50.0 and "exposure/stop" not in operator.keys()
+        assert cut.payload["lcd_dark_confirmed"] is False
     if how == "abort":
         return
     resumed_operator = bench.operator()

@@ -237,3 +237,29 @@ async def test_f5_mid_exposure_asks_for_the_print_to_be_stopped(app: PmtLabApp, 
     payload = interrupted(bench.context.db, run_id)
     assert payload["lcd_dark_confirmed"] is True and payload["printer_stopped"] is False
     assert payload["exposed_s"] == 0.0  # time was held: the stop came in the same instant
+
+
+async def test_f8_mid_exposure_aborts_and_asks_for_the_lcd_to_be_checked(
+    app: PmtLabApp, bench: Any
+) -> None:
+    async with app.run_test(size=(100, 32)) as pilot:
+        run_id = await to_lamp_on(pilot, app, bench, upto="exposure")
+        async with time_held(bench.clock):
+            await pilot.press("enter")  # Print pressed
+            await wait_for(pilot, lambda: "PRINTER UV ON" in app.uv, "the printer banner")
+            await pilot.press("f8")
+            await wait_for(pilot, lambda: isinstance(app.screen, YesNoDialog), "abort?")
+            await pilot.press("y")
+            await wait_for(pilot, lambda: app.model.status == "aborted", "the abort")
+            # the station cannot stop the printer: the technician is asked to look
+            await wait_for(
+                pilot,
+                lambda: getattr(app.screen, "key", "") == "exposure/dark-after-abort",
+                "the LCD check",
+            )
+            assert "RUN ENDED DURING THE EXPOSURE" in app.uv
+            await pilot.press("enter")
+            await wait_for(pilot, lambda: app.uv == "", "the banner to go")
+        await app.close_station()
+    payload = interrupted(bench.context.db, run_id)
+    assert payload["why"] == "stopped or aborted" and payload["lcd_dark_confirmed"] is False
