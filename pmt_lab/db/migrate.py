@@ -11,12 +11,13 @@ import datetime as dt
 import logging
 import sqlite3
 from pathlib import Path
+from typing import Any
 
 from alembic import command
 from alembic.config import Config
 from alembic.runtime.migration import MigrationContext
 from alembic.script import ScriptDirectory
-from sqlalchemy import Engine, inspect
+from sqlalchemy import Engine, String, inspect
 from sqlalchemy.engine import URL
 from sqlalchemy.exc import OperationalError, SQLAlchemyError
 
@@ -131,3 +132,18 @@ def open_database(settings: Settings, *, migrate: bool = True) -> Database:
         raise
     store = FileStore(store_dir_for(url, settings.database.data_dir))
     return Database(engine, store, settings.station.name, settings.station.operator)
+
+
+def compare_type(
+    context: Any, _inspected: Any, _column: Any, inspected_type: Any, metadata_type: Any
+) -> bool | None:
+    """Alembic's type comparison, except that on SQLite VARCHAR(n) and TEXT are one type
+    (TEXT affinity, no length enforced), so no difference: migration 0004 widens
+    columns on PostgreSQL only. None: Alembic's own comparison decides."""
+    if (
+        context.dialect.name == "sqlite"
+        and isinstance(inspected_type, String)
+        and isinstance(metadata_type, String)
+    ):
+        return False
+    return None

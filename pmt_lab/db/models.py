@@ -108,7 +108,8 @@ class Design(_Recorded, Base):
     __tablename__ = "design"
 
     id: Mapped[int] = mapped_column(primary_key=True)
-    target: Mapped[str] = mapped_column(String(128))
+    target: Mapped[str] = mapped_column(Text)
+    """Built-in target name or the target file's name (any length: migration 0004)."""
     target_mesh_hash: Mapped[str | None] = mapped_column(String(64))
     parameters: Mapped[dict[str, Any]] = mapped_column(default=dict)
     shrink_ratios: Mapped[dict[str, Any]] = mapped_column(default=dict)
@@ -195,12 +196,12 @@ class Measurement(Base):
     region: Mapped[str | None] = mapped_column(String(8))
     value: Mapped[float] = mapped_column(Float)
     unit: Mapped[str] = mapped_column(String(16))
-    instrument: Mapped[str] = mapped_column(String(64), default="manual")
+    instrument: Mapped[str] = mapped_column(Text, default="manual")
     operator: Mapped[str] = mapped_column(String(64))
     station: Mapped[str] = mapped_column(String(64))
     time: Mapped[dt.datetime] = mapped_column(default=utcnow)
     recorded_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
-    source: Mapped[str] = mapped_column(String(32), default="manual")
+    source: Mapped[str] = mapped_column(Text, default="manual")
     """Where the row came from: ``manual``, ``csv:<file sha256>``, ``instrument``, ``run``."""
     supersedes_id: Mapped[int | None] = mapped_column(ForeignKey("measurement.id"))
     """The measurement this one corrects; the old row stays, marked by this link."""
@@ -217,7 +218,7 @@ class StoredFile(Base):
     sha256: Mapped[str] = mapped_column(String(64), primary_key=True)
     kind: Mapped[str] = mapped_column(String(32))
     size: Mapped[int] = mapped_column(Integer)
-    original_name: Mapped[str] = mapped_column(String(255), default="")
+    original_name: Mapped[str] = mapped_column(Text, default="")
     created_at: Mapped[dt.datetime] = mapped_column(default=utcnow)
 
 
@@ -240,7 +241,7 @@ class Evaluation(_Recorded, Base):
 
     id: Mapped[int] = mapped_column(primary_key=True)
     scan_id: Mapped[int] = mapped_column(ForeignKey("scan.id"), index=True)
-    target: Mapped[str] = mapped_column(String(128))
+    target: Mapped[str] = mapped_column(Text)
     target_mesh_hash: Mapped[str | None] = mapped_column(String(64))
     pose: Mapped[dict[str, Any]] = mapped_column(default=dict)
     diagonal_mm: Mapped[float] = mapped_column(Float)
@@ -254,3 +255,32 @@ class Evaluation(_Recorded, Base):
     chirality: Mapped[dict[str, Any] | None] = mapped_column(default=None)
     """The mirror-image check (``mirrored``, ``mirror_mean_deviation_mm``, …); NULL for
     evaluations stored before it existed (migration 0003)."""
+
+
+class ImportRow(Base):
+    """A validated CSV row waiting for the rest of its file (staging, migration 0004).
+
+    A measurements import writes its file here in short chunked transactions, then
+    moves the whole file into :class:`Measurement` in one transaction of set-based SQL
+    and deletes its rows here: other writers wait for a chunk or for the move, never for
+    the whole parse, and readers never see part of a file. Rows of an import that was
+    killed stay behind under their ``import_key`` and are never read; the next import
+    removes those older than a day.
+    """
+
+    __tablename__ = "import_row"
+    __table_args__ = (Index("ix_import_row_import_key_sample", "import_key", "sample"),)
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    import_key: Mapped[str] = mapped_column(String(32))
+    row: Mapped[int] = mapped_column(Integer)
+    sample: Mapped[str] = mapped_column(String(64))
+    step: Mapped[int] = mapped_column(Integer)
+    region: Mapped[str] = mapped_column(String(8))
+    quantity: Mapped[str] = mapped_column(String(32))
+    value: Mapped[float] = mapped_column(Float)
+    unit: Mapped[str] = mapped_column(String(16))
+    operator: Mapped[str | None] = mapped_column(String(64))
+    time: Mapped[dt.datetime | None] = mapped_column()
+    instrument: Mapped[str] = mapped_column(Text)
+    created_at: Mapped[dt.datetime] = mapped_column()

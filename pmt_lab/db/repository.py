@@ -40,7 +40,8 @@ class Actor:
     station: str
 
 
-def _check_label(kind: str, label: str) -> str:
+def check_label(kind: str, label: str) -> str:
+    """``label`` stripped, or a :class:`BadInputError` naming the rule it breaks."""
     label = label.strip()
     if not label or len(label) > 64 or any(c in label for c in "\n\r\t,"):
         raise BadInputError(
@@ -53,7 +54,7 @@ def create_batch(
     session: Session, actor: Actor, label: str, formulation: str = "", notes: str = ""
 ) -> Batch:
     """Register a batch of parent film; labels are unique."""
-    label = _check_label("batch", label)
+    label = check_label("batch", label)
     if find_batch(session, label) is not None:
         raise BadInputError(f"batch {label!r} already exists")
     batch = Batch(
@@ -101,7 +102,7 @@ def create_samples(
     session: Session, actor: Actor, batch: Batch, labels: Sequence[str], notes: str = ""
 ) -> list[Sample]:
     """Register samples cut from ``batch``; labels are unique across all batches."""
-    clean = [_check_label("sample", label) for label in labels]
+    clean = [check_label("sample", label) for label in labels]
     duplicates = sorted({label for label in clean if clean.count(label) > 1})
     if duplicates:
         raise BadInputError(f"sample labels given twice: {', '.join(duplicates)}")

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hashlib
 import os
+import shutil
 import tempfile
 from pathlib import Path
 
@@ -83,8 +84,29 @@ class FileStore:
         return digest
 
     def put_file(self, source: Path) -> str:
-        """Store a copy of the file at ``source`` and return its sha256."""
-        return self.put_bytes(Path(source).read_bytes())
+        """Store a copy of the file at ``source`` and return its sha256.
+
+        Streamed (hashed, then copied in blocks): a large file is never in memory whole.
+        """
+        digest = sha256_file(source)
+        target = self.path(digest)
+        if target.is_file():
+            return digest
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=".incoming-")
+        try:
+            with os.fdopen(fd, "wb") as handle, Path(source).open("rb") as src:
+                shutil.copyfileobj(src, handle, 1 << 20)
+                handle.flush()
+                os.fsync(handle.fileno())
+            if sha256_file(Path(tmp_name)) != digest:
+                raise WorkFailedError(f"{source} changed while it was being stored")
+            os.replace(tmp_name, target)
+        except BaseException:
+            Path(tmp_name).unlink(missing_ok=True)
+            raise
+        _fsync_dir(target.parent)
+        return digest
 
     def read_bytes(self, sha256: str) -> bytes:
         """Return the content of a stored file, checking it still matches its hash.

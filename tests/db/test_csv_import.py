@@ -1,4 +1,5 @@
-"""Measurement CSV import: every bad row reported by number, nothing imported on error."""
+"""Measurement CSV import: every bad row reported by number, nothing imported on error;
+on SQLite and PostgreSQL (lengths, types and constraints differ between them)."""
 
 from __future__ import annotations
 
@@ -22,8 +23,9 @@ GOOD = [f"{HEADER}", "S-01,1,irr,length,20.3,mm", "S-01,initial,non,length,19.8,
 
 
 @pytest.fixture
-def station(tmp_path: Path) -> str:
-    url = f"sqlite:///{tmp_path / 'st.sqlite'}"
+def station(db_url: str) -> str:
+    """Batch B1 with samples S-01, S-02, on each engine (conftest ``db_url``)."""
+    url = db_url
     assert main(["batches", "create", "B1", "--db", url]) == 0
     assert main(["samples", "create", "--batch", "B1", "S-01", "S-02", "--db", url]) == 0
     return url
@@ -175,3 +177,72 @@ def test_digit_like_characters_are_not_step_numbers(step: str) -> None:
 
     with pytest.raises(BadInputError, match="unknown step"):
         parse_step(step)
+
+
+@pytest.mark.parametrize(
+    ("sample", "expected"),
+    [
+        ("S-" + "x" * 998, "must be 1–64 characters"),
+        ('"S-01\nS-02"', "must be 1–64 characters"),
+    ],
+)
+def test_created_samples_obey_the_label_rules(
+    tmp_path: Path, station: str, capsys: pytest.CaptureFixture[str], sample: str, expected: str
+) -> None:
+    """``--create-in`` created any label, 1 000 characters or with newlines, that
+    ``samples create`` refuses (and PostgreSQL's VARCHAR(64) then refused with a
+    traceback)."""
+    path = _csv(tmp_path, [HEADER, f"{sample},1,irr,length,20,mm"])
+    assert main(["measurements", "import", str(path), "--db", station, "--create-in", "B1"]) == 2
+    err = capsys.readouterr().err
+    assert "row 2" in err and expected in err and "Traceback" not in err
+    assert _count(station) == 0
+
+
+def test_a_time_that_leaves_the_calendar_is_a_bad_row(
+    tmp_path: Path, station: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """0001-01-01 at +01:00 is before year 1 in UTC: an OverflowError traceback before."""
+    path = _csv(tmp_path, [HEADER + ",time", "S-01,1,irr,length,20,mm,0001-01-01T00:00:00+01:00"])
+    assert main(["measurements", "import", str(path), "--db", station]) == 2
+    err = capsys.readouterr().err
+    assert "row 2: time" in err and "1–9999" in err
+    assert _count(station) == 0
+
+
+def test_a_file_over_several_chunks_is_imported_whole_or_not_at_all(
+    tmp_path: Path,
+    station: str,
+    capsys: pytest.CaptureFixture[str],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """Staged in chunks, moved in one transaction: a bad last row leaves nothing (no
+    measurement, no staged row), a good file arrives whole, with the source that did
+    not fit PostgreSQL's VARCHAR(32)."""
+    from pmt_lab.db import csv_import
+    from pmt_lab.db.models import ImportRow
+
+    monkeypatch.setattr(csv_import, "CHUNK_ROWS", 7)
+    lines = [HEADER + ",time"] + [
+        f"S-{k % 3:02d},1,irr,length,{20 + k * 1e-3:.3f},mm,2026-03-01T10:00:{k:02d}Z"
+        for k in range(50)
+    ]
+    bad = _csv(tmp_path, [*lines, "S-01,9,irr,length,1,mm,"], "bad.csv")
+    assert main(["measurements", "import", str(bad), "--db", station, "--create-in", "B1"]) == 2
+    assert "row 52: unknown step '9'" in capsys.readouterr().err
+    dup = _csv(tmp_path, [*lines, lines[5]], "dup.csv")
+    assert main(["measurements", "import", str(dup), "--db", station, "--create-in", "B1"]) == 2
+    assert "row 52: duplicate of row 6" in capsys.readouterr().err
+    good = _csv(tmp_path, lines, "good.csv")
+    assert main(["measurements", "import", str(good), "--db", station, "--create-in", "B1"]) == 0
+    assert "imported 50 measurement(s) for 3 sample(s)" in capsys.readouterr().out
+    db = open_database(load_settings(overrides={"database.url": station}).settings)
+    with db.read() as session:
+        assert session.scalar(select(func.count()).select_from(ImportRow)) == 0
+        sources = set(session.scalars(select(Measurement.source)))
+        assert sources == {"csv:" + __import__("hashlib").sha256(good.read_bytes()).hexdigest()}
+    db.dispose()
+    assert _count(station) == 50
+    # the same file again: every row is already there
+    assert main(["measurements", "import", str(good), "--db", station]) == 2
+    assert "50 bad row(s)" in capsys.readouterr().err

@@ -13,7 +13,7 @@ from sqlalchemy import inspect, text
 
 from pmt_lab.config import load_settings
 from pmt_lab.db import create_db_engine, open_database, upgrade
-from pmt_lab.db.migrate import current_revision, head_revision
+from pmt_lab.db.migrate import compare_type, current_revision, head_revision
 from pmt_lab.db.models import Base
 from pmt_lab.errors import WorkFailedError
 
@@ -33,6 +33,7 @@ TABLES = {
     "stored_file",
     "scan",
     "evaluation",
+    "import_row",
     "alembic_version",
 }
 
@@ -41,10 +42,11 @@ def test_upgrade_from_empty_matches_the_models(db_url: str) -> None:
     engine = _engine(db_url)
     assert current_revision(engine) is None
     upgrade(engine)
-    assert current_revision(engine) == head_revision() == "0003"
+    assert current_revision(engine) == head_revision() == "0004"
     assert set(inspect(engine).get_table_names()) == TABLES
     with engine.connect() as conn:
-        diff = compare_metadata(MigrationContext.configure(conn), Base.metadata)
+        context = MigrationContext.configure(conn, opts={"compare_type": compare_type})
+        diff = compare_metadata(context, Base.metadata)
     assert diff == []
     engine.dispose()
 
@@ -81,7 +83,7 @@ def test_upgrade_between_revisions_keeps_data_and_downgrades(db_url: str) -> Non
     upgrade(engine, "base")
     assert set(inspect(engine).get_table_names()) <= {"alembic_version"}
     upgrade(engine)
-    assert current_revision(engine) == "0003"
+    assert current_revision(engine) == "0004"
     engine.dispose()
 
 
@@ -98,7 +100,7 @@ def test_open_database_backs_up_sqlite_before_migrating(tmp_path: Path) -> None:
         )
     engine.dispose()
     db = open_database(load_settings(overrides={"database.url": url}).settings)
-    assert current_revision(db.engine) == "0003"
+    assert current_revision(db.engine) == "0004"
     (backup,) = (tmp_path / "backups").glob("st-*-rev-0001.sqlite")
     with sqlite3.connect(backup) as raw:
         assert raw.execute("SELECT label FROM batch").fetchall() == [("B1",)]
@@ -135,3 +137,55 @@ def test_unreachable_database_is_a_clear_failure(tmp_path: Path) -> None:
     url = "postgresql+psycopg://pmt@127.0.0.1:1/nowhere"
     with pytest.raises(WorkFailedError, match="cannot open database postgresql"):
         open_database(load_settings(overrides={"database.url": url}).settings)
+
+
+def test_0004_fits_what_is_written(db_url: str) -> None:
+    """An import's source (``csv:`` + 64 hex digits) and long file names fit after 0004;
+    before it PostgreSQL refused them (VARCHAR(32)), SQLite never noticed."""
+    engine = _engine(db_url)
+    upgrade(engine, "0003")
+    now = dt.datetime.now(dt.UTC)
+    row = {
+        "t": now,
+        "sha": "ab" * 32,
+        "source": "csv:" + "ab" * 32,
+        "name": "n" * 300,
+        "target": "t" * 200,
+    }
+    insert_file = text(
+        "INSERT INTO stored_file (sha256, kind, size, original_name, created_at) "
+        "VALUES (:sha, 'measurements-csv', 1, :name, :t)"
+    )
+    if engine.dialect.name == "postgresql":
+        from sqlalchemy.exc import DataError
+
+        with pytest.raises(DataError), engine.begin() as conn:
+            conn.execute(insert_file, row)
+    upgrade(engine)
+    with engine.begin() as conn:
+        conn.execute(insert_file, row)
+        conn.execute(
+            text(
+                "INSERT INTO batch (label, formulation, notes, operator, station, created_at) "
+                "VALUES ('B1', '', '', 'ada', 'bench', :t)"
+            ),
+            row,
+        )
+        conn.execute(
+            text(
+                "INSERT INTO measurement (batch_id, step, quantity, value, unit, instrument, "
+                "operator, station, time, recorded_at, source, note) VALUES ((SELECT id FROM "
+                "batch), 1, 'thickness', 0.3, 'mm', :name, 'ada', 'bench', :t, :t, :source, '')"
+            ),
+            row,
+        )
+        conn.execute(
+            text(
+                "INSERT INTO design (target, parameters, shrink_ratios, printer_profile, files, "
+                "operator, station, created_at) VALUES (:target, '{}', '{}', 'p', '{}', 'ada', "
+                "'bench', :t)"
+            ),
+            row,
+        )
+        assert conn.execute(text("SELECT source FROM measurement")).scalar_one() == row["source"]
+    engine.dispose()
