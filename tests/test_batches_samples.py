@@ -72,7 +72,7 @@ def test_status_and_db_commands(url: str, capsys) -> None:
     assert main(["db", "status", "--db", url, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["revision"] is None
     assert main(["db", "upgrade", "--db", url]) == 0
-    assert "(empty) -> 0003" in capsys.readouterr().out
+    assert "(empty) -> 0004" in capsys.readouterr().out
     assert main(["db", "status", "--db", url, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["up_to_date"] is True
 
