@@ -9,10 +9,20 @@ STAMP := $(VENV)/.installed
 
 .PHONY: run test lint pytest clean
 
+# Open3D for `benchmarks/run.py open3d` only (not a pmt-lab dependency; its wheel needs
+# the system's libusb-1.0).
+.venv-open3d/.installed:
+	@test -x .venv-open3d/bin/python || $(PYTHON) -m venv .venv-open3d
+	.venv-open3d/bin/python -m pip install --quiet open3d
+	@touch $@
+
+# The install step also compiles numba's kernels into its cache (pmt_lab/precompile.py),
+# so that the first dry run or evaluation does not.
 $(STAMP): pyproject.toml
 	@test -x $(BIN)/python || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
 	$(BIN)/python -m pip install --quiet -e '.[dev]'
+	$(BIN)/python -m pmt_lab.precompile
 	@touch $(STAMP)
 
 run: $(STAMP)
@@ -27,4 +37,4 @@ pytest: $(STAMP)
 	$(BIN)/python -P -m pytest
 
 clean:
-	rm -rf $(VENV) build *.egg-info .pytest_cache .mypy_cache .ruff_cache
+	rm -rf $(VENV) .venv-open3d build *.egg-info .pytest_cache .mypy_cache .ruff_cache
