@@ -28,7 +28,6 @@ from pmt_lab.clock import Clock
 from pmt_lab.drivers.errors import PrinterError, PrinterFileError
 from pmt_lab.drivers.printer.anycubic import read_photon
 from pmt_lab.drivers.printer.profiles import PrinterProfile
-from pmt_lab.drivers.printer.pw0 import decode_pw0
 from pmt_lab.drivers.printer.sl1 import read_sl1
 from pmt_lab.simulators.faults import Fault, FaultPlan
 from pmt_lab.simulators.server import Connection, LineDevice
@@ -175,21 +174,27 @@ class PrinterSimulator:
         except OSError as exc:
             raise PrinterFileError(f"cannot read {filename}: {exc}", "READ") from None
         digest = hashlib.sha256(data).hexdigest()
-        width, height = self.profile.resolution_x, self.profile.resolution_y
         if path.suffix.lower() == ".sl1":
             job = read_sl1(data)
             self._check_resolution(job.resolution_x, job.resolution_y)
             return digest, [
-                (job.bottom_exposure_time if i == 0 else job.exposure_time, image)
+                # numFade bottom layers (at least the first, as PrusaSlicer's printer does)
+                (
+                    job.bottom_exposure_time
+                    if i < max(job.bottom_layers, 1)
+                    else job.exposure_time,
+                    image,
+                )
                 for i, image in enumerate(job.layers)
             ]
         photon = read_photon(data)
         self._check_resolution(photon.resolution_x, photon.resolution_y)
         if photon.version > {"pm3n": 517, "pwmb": 517}.get(self.profile.file_format, 516):
             raise PrinterFileError(f"file version {photon.version} is too new", "VERSION")
+        # Decoded as the reader validated it: what UVtools tolerates (bytes after a layer's
+        # image, a cut final run) is accepted, and already logged as a warning.
         return digest, [
-            (layer.exposure_time, decode_pw0(photon.layer_rle(i), width, height))
-            for i, layer in enumerate(photon.layers)
+            (layer.exposure_time, photon.layer_image(i)) for i, layer in enumerate(photon.layers)
         ]
 
     def _check_resolution(self, width: int, height: int) -> None:

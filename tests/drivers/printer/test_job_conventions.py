@@ -19,6 +19,8 @@ from typing import Any
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from pmt_lab.drivers.errors import PrinterFileError
 from pmt_lab.drivers.pm100 import ThorlabsPM100
@@ -26,7 +28,7 @@ from pmt_lab.drivers.printer.anycubic import PhotonLayer, read_photon, write_pho
 from pmt_lab.drivers.printer.calibration import calibration_pattern
 from pmt_lab.drivers.printer.job import build_job
 from pmt_lab.drivers.printer.profiles import PROFILES, PrinterProfile
-from pmt_lab.drivers.printer.pw0 import decode_pw0, encode_pw0
+from pmt_lab.drivers.printer.pw0 import decode_pw0, encode_pw0, pw0_runs
 from pmt_lab.drivers.printer.sl1 import read_sl1, write_sl1
 from pmt_lab.errors import BadInputError
 
@@ -434,3 +436,21 @@ def test_calibration_pattern_cli_refuses_an_exposure_above_the_limit(
     err = capsys.readouterr().err
     assert "outside 1–120 s" in err and "Traceback" not in err
     assert not out.exists()  # refused before anything was written
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.binary(max_size=200), st.integers(1, 64), st.integers(1, 64))
+def test_fuzz_tolerant_decode_gives_the_image_or_a_typed_error(
+    rle: bytes, width: int, height: int
+) -> None:
+    try:
+        runs = pw0_runs(rle, width, height, tolerant=True)
+    except PrinterFileError as exc:
+        assert exc.code == "PW0"
+        return
+    assert int(runs.count.sum()) == width * height
+    image = decode_pw0(rle, width, height, tolerant=True)
+    assert image.shape == (height, width)
+    assert runs.lit == int(np.count_nonzero(image))
+    if not runs.problems():  # nothing overlooked: the strict reading agrees
+        assert np.array_equal(decode_pw0(rle, width, height), image)
