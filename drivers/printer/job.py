@@ -104,6 +104,8 @@ def build_job(
         ``sl1`` for the interchange format; default the profile's native format.
     """
     check_exposure(profile, exposure_time)
+    if not name or not all(c.isalnum() or c in "-_" for c in name):
+        raise BadInputError(f"job name {name!r}: letters, digits, '-' and '_' only")
     grid = profile.to_file_grid(design)
     fmt = file_format or profile.file_format
     if fmt == "sl1":

@@ -188,9 +188,15 @@ class PrinterProfile(BaseModel):
         """
         image = np.asanyarray(design)
         if image.shape != self.shape:
+            size = f"{image.shape[1]} × {image.shape[0]} px" if image.ndim == 2 else image.shape
             raise BadInputError(
-                f"bitmap is {image.shape[1] if image.ndim > 1 else '?'} × {image.shape[0]} px; "
-                f"{self.key} needs {self.resolution_x} × {self.resolution_y}"
+                f"bitmap is {size}; {self.key} needs {self.resolution_x} × {self.resolution_y}"
+            )
+        if image.dtype not in (np.dtype(bool), np.dtype(np.uint8)):
+            # A float or int bitmap of 0/1 would become values 1 (dark after PW0): refuse.
+            raise BadInputError(
+                f"bitmap dtype is {image.dtype}; expected bool (True = expose) or uint8 "
+                "(0 dark, 255 exposed)"
             )
         grid = np.where(image > 0, np.uint8(255), np.uint8(0)) if image.dtype == bool else image
         grid = grid.astype(np.uint8, copy=False)

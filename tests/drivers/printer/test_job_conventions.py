@@ -454,3 +454,20 @@ def test_fuzz_tolerant_decode_gives_the_image_or_a_typed_error(
     assert runs.lit == int(np.count_nonzero(image))
     if not runs.problems():  # nothing overlooked: the strict reading agrees
         assert np.array_equal(decode_pw0(rle, width, height), image)
+
+
+@pytest.mark.parametrize(
+    ("design", "name", "message"),
+    [
+        (np.zeros((40, 64), np.float32), "ok", "dtype is float32"),
+        (np.zeros((3, 3), bool), "ok", "bitmap is 3 × 3 px"),
+        (np.zeros(5, bool), "ok", "bitmap is"),
+        (np.zeros((40, 64), bool), "../x", "job name"),
+        (np.zeros((40, 64), bool), "", "job name"),
+    ],
+)
+def test_build_job_bad_arguments_are_typed_errors(
+    design: np.ndarray, name: str, message: str
+) -> None:
+    with pytest.raises(BadInputError, match=message):
+        build_job(SMALL, design, 85.0, name)
