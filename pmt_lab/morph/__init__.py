@@ -176,6 +176,9 @@ class MorphResult:
         Rod triangles.
     report
         Solver and shape numbers.
+    model
+        The film model at its dried shrinkage (its mesh is ``flat``/``faces``): what
+        the adjoint optimiser (:mod:`.optimize`) re-solves warm.
     """
 
     vertices: NDArray[np.float64]
@@ -183,6 +186,7 @@ class MorphResult:
     flat: NDArray[np.float64]
     rod: NDArray[np.bool_]
     report: MorphReport
+    model: FilmModel | None = field(default=None, repr=False)
 
     def trimesh(self) -> Any:
         """The dried film as a ``trimesh.Trimesh`` (mm)."""
@@ -216,7 +220,7 @@ def _run(
     seed: Callable[[FilmMesh], NDArray[np.float64]],
     options: SolverOptions | None,
     progress: Progress | None,
-) -> tuple[FilmMesh, NDArray[np.float64], SolveReport, float]:
+) -> tuple[FilmMesh, NDArray[np.float64], SolveReport, float, FilmModel]:
     start = time.perf_counter()
     edge, rod_edge = resolution_edges(resolution)
     mesh = conforming_mesh(film, rods, edge, rod_edge)
@@ -227,7 +231,7 @@ def _run(
         )
     model = FilmModel(mesh, materials)
     x, report = solve(model, seed(mesh), options, progress)
-    return mesh, x, report, time.perf_counter() - start
+    return mesh, x, report, time.perf_counter() - start, model
 
 
 def _clip(rods: MultiPolygon, film: Polygon | MultiPolygon) -> MultiPolygon:
@@ -370,9 +374,11 @@ def morph_bitmap(
         z = bias * 0.005 * radius * (1.0 - r2 / radius**2)
         return np.asarray(z + 1e-3 * rng.standard_normal(len(v)))
 
-    mesh, x, solved, seconds = _run(film, rods, materials, resolution, cap, options, progress)
+    mesh, x, solved, seconds, model = _run(
+        film, rods, materials, resolution, cap, options, progress
+    )
     report = _report(mesh, solved, materials, seconds)
-    return MorphResult(x - x.mean(axis=0), mesh.faces, mesh.vertices, mesh.rod, report)
+    return MorphResult(x - x.mean(axis=0), mesh.faces, mesh.vertices, mesh.rod, report, model)
 
 
 def morph_design(
@@ -386,6 +392,7 @@ def morph_design(
     evaluate: bool = True,
     options: SolverOptions | None = None,
     progress: Progress | None = None,
+    seed_sign: float = 1.0,
 ) -> MorphResult:
     """Morph a design folder's film and compare it with the design.
 
@@ -409,6 +416,9 @@ def morph_design(
         Compute the deviation from the design's target (evaluation metric).
     options, progress
         As in :func:`morph_bitmap`.
+    seed_sign
+        Sign of the imperfection seed: +1 starts toward the designed side, −1 toward
+        its mirror image (the branch study of the inverse design).
 
     Returns
     -------
@@ -450,16 +460,18 @@ def morph_design(
     designed_heights = _designed_heights(design)
 
     def seed(mesh: FilmMesh) -> NDArray[np.float64]:
-        return SEED_FRACTION * designed_heights(mesh.vertices)
+        return seed_sign * SEED_FRACTION * designed_heights(mesh.vertices)
 
     # rods are clipped to the film: round caps at outline corners would graze it
     rods = _clip(rods, outline)
-    mesh, x, solved, seconds = _run(outline, rods, materials, resolution, seed, options, progress)
+    mesh, x, solved, seconds, model = _run(
+        outline, rods, materials, resolution, seed, options, progress
+    )
     report = _report(mesh, solved, materials, seconds)
     flips, stars = star_flips(design, mesh, x)
     report.star_flips, report.stars = flips, stars
     report.mirror_branch = stars > 0 and 2 * flips > stars
-    result = MorphResult(x - x.mean(axis=0), mesh.faces, mesh.vertices, mesh.rod, report)
+    result = MorphResult(x - x.mean(axis=0), mesh.faces, mesh.vertices, mesh.rod, report, model)
     if evaluate:
         target = design_target(design.report)
         if target is not None:
