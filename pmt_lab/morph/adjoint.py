@@ -40,7 +40,7 @@ from pmt_lab.morph import energy as en
 from pmt_lab.morph import kernels as kn
 from pmt_lab.morph.linear import SymmetricSystem
 from pmt_lab.morph.mesh import FloatArray, IntArray
-from pmt_lab.morph.solver import FilmModel, gauge_dofs, membrane_edge, newton
+from pmt_lab.morph.solver import FilmModel, _hinge_arm, gauge_dofs, membrane_edge, newton
 
 logger = logging.getLogger(__name__)
 
@@ -138,6 +138,11 @@ def set_flat(model: FilmModel, flat: FloatArray, edges: IntArray) -> None:
     rows = np.arange(len(edges))
     d = tri[rows, (edges + 1) % 3] - tri[rows, edges]
     model.fibre_direction = d / np.linalg.norm(d, axis=1)[:, None]
+    bias = getattr(model, "bias_hinges", np.zeros(0, np.int64))
+    if len(bias):
+        model._bias_arm = _hinge_arm(
+            model.mesh.vertices, model.mesh.faces, model.hinge, model.hinge_faces
+        )[bias]
     level = model._t
     model._t = -1.0
     model.set_shrinkage(level)
@@ -158,8 +163,10 @@ def _thickness(model: FilmModel) -> FloatArray:
 
 
 def plate(model: FilmModel) -> FloatArray:
-    """Plate stiffness per triangle at the model's shrinkage, N·mm, (m,)."""
-    return en.plate_stiffness(model.modulus, _thickness(model))
+    """Plate stiffness per triangle at the model's shrinkage, N·mm, (m,) (the bending
+    modulus where the material model has one apart from the stretching modulus)."""
+    modulus = getattr(model, "bending_modulus", model.modulus)
+    return en.plate_stiffness(modulus, _thickness(model))
 
 
 def _signed_area(p: NDArray[np.complex128] | FloatArray) -> NDArray[np.complex128]:
@@ -291,9 +298,20 @@ def mixed_product(model: FilmModel, x: FloatArray, lam: FloatArray, edges: IntAr
     length2 = np.einsum("ij,ij->i", e, e)
     area = np.abs(_signed_area(p).real)
     area_e = area[hf[:, 0]] + area[hf[:, 1]]
+    # rest-curvature hinges (rods): λᵀ g adds −2 k θ0 (∇θ·λ), θ0 = c · 2 Ā_e / (3 |e|)
+    bias = getattr(model, "bias_hinges", np.zeros(0, np.int64))
+    d_len2 = np.zeros(len(hinge))
+    d_area_e = np.zeros(len(hinge))
+    if len(bias):
+        theta0 = model.rest_angle
+        dk[bias] += -2.0 * theta0 * dot[bias]
+        d_theta0 = -2.0 * model.stiffness[bias] * dot[bias]
+        # θ0 ∝ Ā_e / |e| = Ā_e (|e|²)^(-1/2)
+        d_area_e[bias] += d_theta0 * theta0 / area_e[bias]
+        d_len2[bias] += -0.5 * d_theta0 * theta0 / length2[bias]
     coeff = model.stiffness * area_e / length2
-    d_len2 = dk * coeff / area_e
-    d_area_e = -dk * coeff * length2 / area_e**2
+    d_len2 += dk * coeff / area_e
+    d_area_e += -dk * coeff * length2 / area_e**2
     np.add.at(out, hinge[:, 1], 2.0 * d_len2[:, None] * e)
     np.add.at(out, hinge[:, 0], -2.0 * d_len2[:, None] * e)
     d_area = np.bincount(hf.reshape(-1), np.repeat(d_area_e, 2), minlength=len(faces))

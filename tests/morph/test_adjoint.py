@@ -15,13 +15,14 @@ from shapely.geometry import Point
 from pmt_lab.evaluation.registration import Pose
 from pmt_lab.morph import adjoint as adj
 from pmt_lab.morph import energy as en
+from pmt_lab.morph.material import MaterialModel
 from pmt_lab.morph.mesh import conforming_mesh, polyline_rods
 from pmt_lab.morph.objective import ShapeObjective, _rotation
 from pmt_lab.morph.solver import FilmModel, SolverOptions, solve
 from pmt_lab.morph.visible import visible_faces
 
 
-def _film(radius: float = 6.0, edge: float = 1.6) -> FilmModel:
+def _film(radius: float = 6.0, edge: float = 1.6, material: Any = None) -> FilmModel:
     """A disk with a rod cross and a rod ring piece: rods, membrane, fibres, junctions."""
     lines = [
         np.array([[-0.8 * radius, 0.0], [0.8 * radius, 0.0]]),
@@ -31,7 +32,7 @@ def _film(radius: float = 6.0, edge: float = 1.6) -> FilmModel:
     mesh = conforming_mesh(
         Point(0, 0).buffer(radius, 24), polyline_rods(lines, 0.3), edge, 0.7 * edge
     )
-    model = FilmModel(mesh)
+    model = FilmModel(mesh, material)
     model.set_shrinkage(1.0)
     return model
 
@@ -49,9 +50,13 @@ def _bumped(model: FilmModel, rng: np.random.Generator) -> np.ndarray:
 
 
 @settings(max_examples=12, deadline=None)
-@given(st.integers(0, 2**31 - 1))
-def test_mixed_product_matches_central_differences_of_the_pairing(seed: int) -> None:
-    model = _film()
+@given(st.integers(0, 2**31 - 1), st.sampled_from([0.0, 0.02]))
+def test_mixed_product_matches_central_differences_of_the_pairing(
+    seed: int, curvature: float
+) -> None:
+    """Also with the material model's rod rest curvature (rest-angle hinges whose
+    angle depends on the flat pattern too) and a bending modulus of its own."""
+    model = _film(material=MaterialModel(rod_rest_curvature=curvature, membrane_relaxation=0.5))
     rng = np.random.default_rng(seed)
     x = _bumped(model, rng)
     lam = rng.standard_normal(x.shape)
