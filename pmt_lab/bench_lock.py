@@ -7,6 +7,10 @@ holds the bench). The lock is an advisory ``flock`` on a file in the data folder
 operating system releases it when the holder's process ends, however it ends; the file
 says who holds it (operator, where from, since when) for the others to show.
 
+The holder also publishes what its Run screen shows (run, step, countdown, the prompt it
+waits on) beside the lock every few seconds (:func:`publish`): watchers show the live
+countdown from it, and ``pmt-lab status --json`` gives it to a lab dashboard.
+
 Nothing here imports a user interface or opens a device.
 """
 
@@ -18,9 +22,10 @@ import json
 import logging
 import os
 import re
+import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
 logger = logging.getLogger(__name__)
 
@@ -120,7 +125,48 @@ class BenchLock:
         if self._file is None:
             return
         try:
+            status_path(self.path).unlink(missing_ok=True)
             fcntl.flock(self._file.fileno(), fcntl.LOCK_UN)
         finally:
             self._file.close()
             self._file = None
+
+
+#: A published status older than this (s) is stale: its publisher is gone.
+STATUS_FRESH = 30.0
+
+
+def status_path(lock: Path) -> Path:
+    """Where the holder of ``lock`` publishes what its Run screen shows."""
+    return lock.with_name(lock.stem + ".status.json")
+
+
+def publish(path: Path, status: dict[str, Any]) -> None:
+    """Write ``status`` (JSON-able) to ``path`` atomically, stamped with the time."""
+    stamped = {**status, "published_unix": time.time()}
+    path.parent.mkdir(parents=True, exist_ok=True)
+    partial = path.with_name(path.name + ".partial")
+    partial.write_text(json.dumps(stamped), encoding="utf-8")
+    os.replace(partial, path)
+
+
+def read_published(path: Path, max_age: float = STATUS_FRESH) -> dict[str, Any] | None:
+    """The status published at ``path`` if it is fresh, else ``None``."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(data, dict):
+        return None
+    age = time.time() - float(data.get("published_unix", 0.0))
+    return data if 0.0 <= age <= max_age else None
+
+
+def live_status(data_dir: Path, station: str) -> dict[str, Any] | None:
+    """The fresh status the holder of ``station``'s bench published (the real station's
+    first, then the simulated one's), or ``None``."""
+    for name in (station, f"{station} (simulated)"):
+        published = read_published(status_path(lock_path(data_dir, name)))
+        if published is not None:
+            return published
+    return None

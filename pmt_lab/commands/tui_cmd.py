@@ -206,14 +206,14 @@ def take_bench(context: Any, settings: Settings, operator: str, *, watch_only: b
     """
     from pmt_lab.bench_lock import BenchLock, lock_path
 
-    if watch_only:
-        context.watch = "this session was opened read-only (--watch)"
-        return
     client = os.environ.get(SERVED_CLIENT_ENV)
     via = f"browser {client}" if client else "terminal"
     bench = BenchLock(lock_path(settings.database.data_dir, context.actor.station), operator, via)
     context.bench = bench
-    if not bench.acquire():
+    if watch_only:
+        context.read_only = True
+        context.watch = "this session was opened read-only (--watch)"
+    elif not bench.acquire():
         context.watch = bench.held_by()
 
 

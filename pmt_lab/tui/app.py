@@ -32,7 +32,7 @@ from pmt_lab.protocols.recorder import FINISHED
 from pmt_lab.tui.context import StationContext
 from pmt_lab.tui.dialogs import ConfirmDialog, PickDialog, YesNoDialog
 from pmt_lab.tui.messages import EngineUpdate, HazardChanged, ProgressTick, RunFinished
-from pmt_lab.tui.model import RunModel
+from pmt_lab.tui.model import Progress, RunModel
 from pmt_lab.tui.operator import TuiOperator
 from pmt_lab.tui.screens import (
     DesignsScreen,
@@ -134,6 +134,8 @@ class PmtLabApp(App[None]):
         self.operator: TuiOperator | None = None
         self.device_states: dict[str, tuple[str, str, str]] = {}
         """device name → (state, identity/detail, last reading)"""
+        self._live_shown: dict[str, Any] | None = None
+        self._live_at = 0.0
         self._station_closing = asyncio.Event()
         self._station_open = asyncio.Event()
         self._progress_pending = False
@@ -148,6 +150,7 @@ class PmtLabApp(App[None]):
             self._station_lifetime()
         else:
             self._start_watching()
+        self.set_interval(WATCH_POLL, self._publish_live, name="publish")
 
     # -- watching a bench another app controls ------------------------------------------
 
@@ -166,6 +169,17 @@ class PmtLabApp(App[None]):
         )
         if self.context.watch is None or model is None:
             return
+        live = await asyncio.to_thread(self._published)
+        if live is not None and live.get("run_id") == model.run_id:
+            # the controller's live view: the countdown and the prompt it waits on
+            countdown = live.get("countdown")
+            if countdown and model.current == live.get("step"):
+                total = float(countdown["total_s"])
+                done = total - float(countdown["left_s"])
+                model.progress = Progress(model.current or "", countdown["label"], done, total)
+            model.protocol_time = max(model.protocol_time, float(live["protocol_time_s"]))
+            model.prompt_text = str(live.get("waiting_for") or "")
+            model.prompt = "the prompt at the bench" if model.prompt_text else ""
         self.model = model
         self.uv = model.uv
         self.run_revision += 1
@@ -201,9 +215,51 @@ class PmtLabApp(App[None]):
                 return True
         return await super().run_action(action, default_namespace, namespaces)
 
+    def _published(self) -> dict[str, Any] | None:
+        from pmt_lab.bench_lock import read_published, status_path
+
+        bench = self.context.bench
+        return None if bench is None else read_published(status_path(bench.path))
+
+    def _publish_live(self) -> None:
+        """The controller's Run screen, beside the bench lock, for watchers and dashboards
+        (rewritten when it changes, and every 10 s so that it stays fresh)."""
+        bench = self.context.bench
+        if bench is None or not bench.held or self.context.watch is not None:
+            return
+        live = self.model.live()
+        now = asyncio.get_running_loop().time()
+        if live == self._live_shown and now - self._live_at < 10.0:
+            return
+        self._live_shown, self._live_at = live, now
+        from pmt_lab.bench_lock import status_path
+
+        status = {
+            "station": self.context.actor.station,
+            "simulated": self.context.simulated,
+            "held_by": f"{bench.operator} ({bench.via})",
+            **live,
+        }
+        self._write_live(status_path(bench.path), status)
+
+    @work(group="publish", exclusive=True, thread=True, exit_on_error=False)
+    def _write_live(self, path: Any, status: dict[str, Any]) -> None:
+        from pmt_lab.bench_lock import publish
+
+        try:
+            publish(path, status)
+        except OSError as exc:  # a full disk must not end the app; the next write retries
+            logger.warning("could not publish the bench status to %s: %s", path, exc)
+            self._live_shown = None
+
     def _refuse(self, action: str) -> None:
         bench = self.context.bench
-        if self.context.watch is not None and bench is not None and bench.acquire():
+        if (
+            self.context.watch is not None
+            and not self.context.read_only
+            and bench is not None
+            and bench.acquire()
+        ):
             self.context.watch = None
             self.watch_timer_stop()
             self.station_error = ""
@@ -214,7 +270,7 @@ class PmtLabApp(App[None]):
             self._station_lifetime()
             return
         reason = self.context.watch or ""
-        if bench is not None and not bench.held:
+        if bench is not None and not bench.held and not self.context.read_only:
             reason = bench.held_by()
             self.context.watch = reason
         logger.info("watcher refused %s: %s", action, reason)

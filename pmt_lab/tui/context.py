@@ -93,8 +93,11 @@ class StationContext:
         Why this app only watches (``--watch``, or who holds the bench), or ``None`` when
         it controls the bench: a watcher never opens the station and refuses every action.
     bench
-        The station's bench lock: a watcher that was not asked to watch takes the bench
+        The station's bench lock: its holder publishes its Run screen beside it for
+        watchers and dashboards; a watcher that was not asked to watch takes the bench
         when it is free and the technician tries to act.
+    read_only
+        Watch only, always (``--watch``): never take the bench.
     """
 
     db: Database
@@ -111,3 +114,4 @@ class StationContext:
     prompt_idle: float = 300.0
     watch: str | None = None
     bench: BenchLock | None = None
+    read_only: bool = False

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import logging
 from dataclasses import dataclass, field
+from typing import Any
 
 from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
 
@@ -48,6 +49,8 @@ class RunModel:
     attempts: dict[str, int] = field(default_factory=dict)
     current: str | None = None
     prompt: str = ""
+    prompt_text: str = ""
+    """What the open prompt asks the technician (empty when none is open)."""
     progress: Progress | None = None
     masses: list[float] = field(default_factory=list)
     """Blot-and-weigh masses of the current weighing series, g."""
@@ -95,6 +98,7 @@ class RunModel:
                 self.constancy = ""
             if kind == "step.completed":
                 self.prompt = ""
+                self.prompt_text = ""
                 if self.progress is not None and self.progress.step == step:
                     self.progress = None
         elif kind == "status":
@@ -102,6 +106,7 @@ class RunModel:
             self.message = str(payload.get("message", ""))
         elif kind == "prompt":
             self.current = step or self.current
+            self.prompt_text = str(payload.get("text", ""))
         elif kind == "progress" and step is not None:
             self.progress = Progress(
                 step, str(payload.get("label", "")), float(payload["done"]), float(payload["total"])
@@ -135,6 +140,30 @@ class RunModel:
             self.log.append(f"{kind} {step or ''} {payload.get('why', '')}".strip())
         if kind in ("operator.confirmed", "operator.chose", "operator.entered", "measurement"):
             self.prompt = ""
+            self.prompt_text = ""
         if kind in ("step.fault", "run.aborted", "run.scrapped", "run.completed", "run.paused"):
             what = payload.get("error") or payload.get("reason") or ""
             self.log.append(f"{kind} {step or ''} {what}".strip())
+
+    def live(self) -> dict[str, Any]:
+        """What a watcher or a dashboard needs of this model, JSON-able."""
+        titles = {name: title for name, title, _ in self.steps}
+        countdown = None
+        if self.progress is not None and self.progress.step == self.current:
+            countdown = {
+                "label": self.progress.label,
+                "left_s": round(max(0.0, self.progress.total - self.progress.done), 1),
+                "total_s": round(self.progress.total, 1),
+            }
+        return {
+            "run_id": self.run_id,
+            "sample": self.sample,
+            "status": self.status,
+            "message": self.message,
+            "step": self.current,
+            "step_title": titles.get(self.current or "", ""),
+            "waiting_for": self.prompt_text or None,
+            "countdown": countdown,
+            "protocol_time_s": round(self.protocol_time, 1),
+            "uv": self.uv,
+        }

@@ -21,7 +21,7 @@ from typing import IO
 
 import pytest
 
-from pmt_lab.bench_lock import BenchLock, lock_path
+from pmt_lab.bench_lock import BenchLock, lock_path, publish, status_path
 from pmt_lab.config import load_settings
 from pmt_lab.db import open_database
 from pmt_lab.db.repository import Actor, create_batch, create_samples
@@ -275,3 +275,29 @@ def test_the_token_is_printed_once_stored_privately_and_checked(
         ).stdout
     )
     assert token not in shown
+
+
+def test_status_gives_a_dashboard_the_live_bench(tmp_path: Path) -> None:
+    command = [*PMT_LAB, "--config", str(_config(tmp_path)), "status"]
+    idle = subprocess.run([*command, "--json"], capture_output=True, text=True, env=_env())
+    assert json.loads(idle.stdout)["bench"] is None
+    live = {
+        "station": f"{STATION} (simulated)",
+        "held_by": "ada (browser 10.0.0.7)",
+        "run_id": 4,
+        "sample": "S-1",
+        "status": "running",
+        "step": "swelling",
+        "step_title": "Swelling in the second monomer",
+        "countdown": {"label": "until weighing 3", "left_s": 720.0, "total_s": 1800.0},
+        "waiting_for": None,
+    }
+    publish(status_path(lock_path(tmp_path, f"{STATION} (simulated)")), live)
+    shown = subprocess.run([*command, "--json"], capture_output=True, text=True, env=_env())
+    bench = json.loads(shown.stdout)["bench"]
+    assert {k: bench[k] for k in live} == live
+    text = subprocess.run(command, capture_output=True, text=True, env=_env()).stdout
+    assert (
+        "bench     held by ada (browser 10.0.0.7): run 4 S-1 RUNNING, Swelling in the second "
+        "monomer: until weighing 3, 12 min left"
+    ) in text

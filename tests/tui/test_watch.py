@@ -8,14 +8,16 @@ from typing import Any
 
 from sqlalchemy import select
 
-from pmt_lab.bench_lock import BenchLock, lock_path
+from pmt_lab.bench_lock import BenchLock, lock_path, publish, read_published, status_path
 from pmt_lab.db.models import Run, Sample
 from pmt_lab.protocols.engine import ProtocolRun
 from pmt_lab.protocols.operator import ScriptedOperator
 from pmt_lab.protocols.pmt import PMT_PROTOCOL
 from pmt_lab.protocols.recorder import EventRecord
 from pmt_lab.tui.app import PmtLabApp
+from pmt_lab.tui.dialogs import PickDialog
 from tests.tui.conftest import ACTOR, FAST, Bench
+from tests.tui.test_run import dialog, wait_for
 
 
 class _Safe:
@@ -78,13 +80,27 @@ async def test_a_watcher_shows_the_run_and_refuses_to_act(bench: Bench, tmp_path
         return real_open()
 
     bench.context.open_station = open_station
+    # what the controller publishes beside the lock: its live countdown and prompt
+    publish(
+        status_path(path),
+        {
+            "run_id": run_id,
+            "step": "swelling",
+            "countdown": {"label": "until weighing 2", "left_s": 600.0, "total_s": 14400.0},
+            "waiting_for": None,
+            "protocol_time_s": 20000.0,
+        },
+    )
     app = PmtLabApp(bench.context, offer_resume=False)
     async with app.run_test(size=(100, 32)) as pilot:
         for _ in range(50):
             await pilot.pause(0.05)
-            if app.model.run_id == run_id:
+            if app.model.run_id == run_id and app.model.progress is not None:
                 break
         assert app.model.run_id == run_id
+        assert app.model.progress is not None
+        assert (app.model.progress.label, app.model.progress.done) == ("until weighing 2", 13800)
+        assert app.model.protocol_time == 20000.0
         assert app.model.sample == "PF-01-01"
         assert app.model.states["measure_initial"] == "done"
         assert app.model.current == "swelling"
@@ -123,3 +139,36 @@ async def test_a_read_only_watcher_never_takes_the_bench(bench: Bench) -> None:
         assert _notifications(app)[-1] == (
             "Watching only, nothing was done: this session was opened read-only (--watch)."
         )
+
+
+async def test_the_controller_publishes_its_run_screen_for_watchers_and_dashboards(
+    bench: Bench, tmp_path: Path
+) -> None:
+    lock = BenchLock(lock_path(tmp_path, ACTOR.station), "ada", "browser 10.0.0.7")
+    assert lock.acquire()
+    bench.context.bench = lock
+    app = PmtLabApp(bench.context, offer_resume=False)
+    published = status_path(lock.path)
+    async with app.run_test(size=(100, 32)) as pilot:
+        await wait_for(pilot, lambda: app.station is not None, "the station")
+        await pilot.press("n")
+        await wait_for(pilot, lambda: isinstance(app.screen, PickDialog), "the sample list")
+        await pilot.press("enter")
+        await wait_for(
+            pilot, lambda: getattr(dialog(app), "key", "").startswith("measure/"), "a prompt"
+        )
+        await wait_for(
+            pilot,
+            lambda: (read_published(published) or {}).get("waiting_for") is not None,
+            "the published prompt",
+            limit=10.0,
+        )
+        live = read_published(published)
+        assert live is not None
+        assert live["run_id"] == app.model.run_id and live["sample"] == "PF-01-01"
+        assert live["held_by"] == "ada (browser 10.0.0.7)" and live["simulated"] is True
+        assert live["step"] == "measure_initial" and live["status"] == "running"
+        assert "thickness of the non coupon" in live["waiting_for"]
+        await app.close_station()
+    lock.release()
+    assert not published.exists()
