@@ -27,6 +27,7 @@ from pmt_lab.db import open_database
 from pmt_lab.db.repository import Actor, create_batch, create_samples
 from pmt_lab.serve import is_loopback
 from tests.tui.webdriver import (
+    ARROW_DOWN,
     CHROMIUM,
     DRIVER,
     ENTER,
@@ -174,6 +175,9 @@ def test_the_served_tui_in_headless_chromium(
     screen.type("n")
     screen.wait_for(sample)
     screen.type(ENTER)
+    # the sample has no design: expose the printer's calibration pattern
+    screen.wait_for("expose the calibration pattern")
+    screen.type(ARROW_DOWN + ENTER)
     for answer, prompt in (
         ("0.2", "thickness of the non coupon"),
         ("20", "length of the irr coupon"),

@@ -25,6 +25,7 @@ DRIVER = ("chromedriver",)
 
 #: Keys the WebDriver protocol encodes as private-use characters.
 ENTER = "\ue007"
+ARROW_DOWN = "\ue015"
 
 
 def find(names: tuple[str, ...]) -> str | None:
