@@ -65,6 +65,21 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         "--diagonal", type=float, help="built-in targets: bounding-box diagonal, mm"
     )
     parser.add_argument("--remesh", type=float, metavar="MM", help="subdivide to this edge length")
+    parser.add_argument(
+        "--cells", type=int, metavar="N", help="resample into about N cells (triangles)"
+    )
+    parser.add_argument(
+        "--cell-size",
+        type=float,
+        metavar="MM",
+        help="resample into cells of this edge length (mesh files default to the paper's "
+        "cell, about 96 cells on a 60 mm target)",
+    )
+    parser.add_argument(
+        "--keep-mesh",
+        action="store_true",
+        help="mesh files: use the file's own triangles as the cells (no resampling)",
+    )
     parser.add_argument("--shrink", type=float, default=0.45, help="tessellation shrink (0-0.5)")
     parser.add_argument("--apex-offset", type=float, help="fix the apex offset (else searched)")
     parser.add_argument("--truncate", type=float, default=0.0, help="truncated stars: cap size")
@@ -229,8 +244,9 @@ def _run(
 ) -> int:
     # The solver and exporters load scipy, shapely and trimesh: only when designing.
     from pmt_lab.design.exports import write_all
-    from pmt_lab.design.pipeline import DesignParameters, design
-    from pmt_lab.design.targets import builtin_target, load_target, remesh
+    from pmt_lab.design.intake import TargetRequest, prepare_target
+    from pmt_lab.design.pipeline import DesignParameters
+    from pmt_lab.design.remedies import design_with_remedies
     from pmt_lab.errors import BadInputError
     from pmt_lab.morph import Resolution, resolution_edges
 
@@ -250,19 +266,17 @@ def _run(
             resolution = args.morph_resolution
         resolution_edges(resolution)
 
-    if args.target in BUILTIN_TARGETS:
-        kwargs: dict[str, float] = {}
-        if args.rings is not None:
-            kwargs["rings"] = args.rings
-        if args.diagonal is not None:
-            kwargs["diagonal"] = args.diagonal
-        target = builtin_target(args.target, **kwargs)
-        name = args.target
-    else:
-        target = load_target(args.target)
-        name = Path(args.target).stem
-    if args.remesh is not None:
-        target = remesh(target, args.remesh)
+    request = TargetRequest(
+        args.target,
+        rings=args.rings,
+        diagonal=args.diagonal,
+        cells=args.cells,
+        cell_size=args.cell_size,
+        keep_mesh=args.keep_mesh,
+        remesh=args.remesh,
+    )
+    target, source = prepare_target(request, progress)
+    name = args.target if request.builtin else Path(args.target).stem
     progress(f"target {target.name}: {len(target.faces)} faces, diagonal {target.diagonal:.1f} mm")
     ratios = _shrink_ratios(args, db, where, exists)
     progress(
@@ -284,7 +298,7 @@ def _run(
         full_method=args.full_method,
         ratios=ratios,
     )
-    result = design(target, params, progress)
+    result = design_with_remedies(target, params, progress, source)
     correction = None
     if args.correct:
         from pmt_lab.morph.correct import correct
@@ -324,6 +338,9 @@ def _run(
         "perimeter": params.perimeter,
         "perimeter_method": result.perimeter_method,
         "perimeter_fallback": result.perimeter_fallback,
+        "remedies": result.remedies,
+        "cells": len(result.target.faces),
+        "polygon_spread_ratio": result.spread_ratio,
         "printer": params.printer,
         "pattern_size_mm": [w, h],
         "pattern_to_target_ratio": result.pattern_ratio,
@@ -354,7 +371,13 @@ def _run(
         print(f"target    {target.name} ({params.perimeter} perimeter, {params.printer})")
         if result.perimeter_fallback:
             print(f"perimeter by {result.perimeter_method}: {result.perimeter_fallback}")
-        print(f"pattern   {w:.1f} × {h:.1f} mm on the LCD, ratio {result.pattern_ratio:.3f}")
+        print(
+            f"pattern   {w:.1f} × {h:.1f} mm on the LCD, ratio {result.pattern_ratio:.3f}, "
+            f"polygon spread {result.spread_ratio:.3f} (limit 1/s "
+            f"{ratios.budget_ratio:.3f})"
+        )
+        if result.remedies:
+            print(f"remedy    {', '.join(result.remedies)}")
         print(
             f"solver    {result.solution.iterations} iterations, developability "
             f"{result.solution.developability_residual:.1e} rad"

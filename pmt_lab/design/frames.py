@@ -18,9 +18,11 @@ Frames (all lengths mm):
   so a coupon must be at least ``lcd_size / swelling`` (plus handling margin).
 
 Budget: a uniformly shrinking membrane gives back a linear factor of at most ``1 / s``
-(about 1.55), so the LCD pattern's bounding-box diagonal may be at most ``1 / s`` times
-the target's bounding-box diagonal. The pipeline picks the apex depth so the ratio
-``budget_fill / s`` is met (the paper's gyroid patterns measure about 1.58 and 1.39).
+(about 1.55), so the surface polygons may lie at most ``1 / s`` times further apart on the
+LCD than on the target (:func:`polygon_spread_ratio`). The pipeline picks the apex depth
+for a spread of ``budget_fill / s`` (none, partial) or the least material the solve
+reaches (full: the rod ring holds the outline). The paper's bounding-box ratio
+(:func:`pattern_ratio`; its gyroid patterns measure about 1.58 and 1.39) is reported.
 """
 
 from __future__ import annotations
@@ -112,3 +114,31 @@ def lcd_to_final(length: ArrayLike, ratios: ShrinkRatios, rod: bool) -> FloatArr
 def pattern_ratio(lcd_size: tuple[float, float], target_diagonal: float) -> float:
     """LCD pattern bounding-box diagonal over the target's bounding-box diagonal."""
     return float(np.hypot(*lcd_size) / target_diagonal)
+
+
+def polygon_spread_ratio(
+    corners_flat: ArrayLike, corners_3d: ArrayLike, ratios: ShrinkRatios
+) -> float:
+    """How far apart the surface polygons lie on the LCD compared with the target.
+
+    The RMS distance of the surface-polygon corners from their centroid on the LCD
+    (``flat / r``) over the same in the solved 3D state. The shrinking membrane between
+    the polygons must bring them from the first to the second, and it gives back at most
+    ``1 / s``: this is the material budget's measure. Unlike the bounding-box ratio it
+    does not count the free boundary flaps (nothing has to pull them in) nor the target's
+    depth.
+
+    Parameters
+    ----------
+    corners_flat : (c, 2) float
+        Corners in the flat pattern, design frame, mm.
+    corners_3d : (c, 3) float
+        The same corners in the solved state, mm.
+    ratios
+        Shrink ratios (``r`` maps the design frame to the LCD).
+    """
+    flat = design_to_lcd(corners_flat, ratios)
+    solid = np.asanyarray(corners_3d, dtype=np.float64)
+    spread_flat = np.sqrt(np.mean(np.sum((flat - flat.mean(axis=0)) ** 2, axis=1)))
+    spread_3d = np.sqrt(np.mean(np.sum((solid - solid.mean(axis=0)) ** 2, axis=1)))
+    return float(spread_flat / spread_3d)

@@ -274,10 +274,28 @@ def crease_class_signs(
         if mountains and valleys:
             raise WorkFailedError(
                 f"crease class {name} has {mountains} mountains and {valleys} valleys: a star "
-                "flipped in the solve"
+                f"flipped in the solve ({_flipped_stars(tess, theta, sel, cls)})"
             )
         signs[name] = "M" if mountains else "V"
     return signs
+
+
+def _flipped_stars(
+    tess: Tessellation, theta: FloatArray, selected: NDArray[np.bool_], cls: int
+) -> str:
+    """Which target vertices own the creases of a class that folded the wrong way."""
+    from pmt_lab.design.solver import CLASS_SIGN
+
+    wrong = selected & (np.sign(theta) != CLASS_SIGN[cls]) & (theta != 0)
+    ends = tess.topo.edges[wrong]
+    apex_end = np.where(tess.vertex_kind[ends[:, 0]] != 0, ends[:, 0], ends[:, 1])
+    owners = np.unique(tess.vertex_target[apex_end])
+    shown = ", ".join(
+        f"{int(v)} at ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm"
+        for v, p in zip(owners[:4].tolist(), tess.target.vertices[owners[:4]], strict=True)
+    )
+    more = f" and {len(owners) - 4} more" if len(owners) > 4 else ""
+    return f"stars of target vertices {shown}{more} folded the wrong way"
 
 
 def check_solved(tess: Tessellation, solved: ArrayLike, perimeter: Perimeter = "none") -> None:

@@ -34,7 +34,12 @@ from typing import TYPE_CHECKING, Literal
 import numpy as np
 
 from pmt_lab.design import tessellation as tessellation_mod
-from pmt_lab.design.frames import ShrinkRatios, design_to_lcd, pattern_ratio
+from pmt_lab.design.frames import (
+    ShrinkRatios,
+    design_to_lcd,
+    pattern_ratio,
+    polygon_spread_ratio,
+)
 from pmt_lab.design.materials import Materials, Perimeter, Placement, assign, check_solved
 from pmt_lab.design.printer import DEFAULT_PRINTER, PrinterGrid, printer_grid
 from pmt_lab.design.raster import EndMode, RasterOptions, RasterResult, rasterise
@@ -55,6 +60,9 @@ Progress = Callable[[str], None]
 MAX_BUDGET_TRIALS = 7
 #: Continuation steps of the solve-based full perimeter.
 PERIMETER_STEPS = 4
+#: Full perimeter: aimed polygon spread as a fraction of 1/s (below what the solve
+#: reaches: the search ends at the shallowest tucks that solve).
+FULL_FILL = 0.6
 #: Apex offset (mean edges) of the solve-based full perimeter when none is given.
 FULL_SOLVE_OFFSET = 0.6
 
@@ -157,6 +165,8 @@ class Design:
     timings: dict[str, float]
     perimeter_method: str = "solve"
     perimeter_fallback: str | None = None
+    #: What :func:`pmt_lab.design.remedies.design_with_remedies` changed to get it.
+    remedies: list[str] = field(default_factory=list)
 
     @property
     def lcd_size(self) -> tuple[float, float]:
@@ -170,9 +180,14 @@ class Design:
         return pattern_ratio(self.lcd_size, self.target.diagonal)
 
     @property
+    def spread_ratio(self) -> float:
+        """Surface-polygon spread on the LCD over the target's (the budget's measure)."""
+        return _spread(self.tessellation, self.solution, self.flat, self.parameters.ratios)
+
+    @property
     def budget_ok(self) -> bool:
-        """The pattern asks for no more material than the membrane gives back (1/s)."""
-        return self.pattern_ratio <= self.parameters.ratios.budget_ratio
+        """The polygons lie no further apart than the membrane gives back (1/s)."""
+        return self.spread_ratio <= self.parameters.ratios.budget_ratio
 
 
 def _solve_at(
@@ -246,12 +261,11 @@ def _try_full_solve(
     say(f"solving the full perimeter (boundary tucks flat) at apex offset {offset:.2f}")
     try:
         tess, solution, flat = solve_full_perimeter(target, params, offset)
-        ratio = _ratio(target, flat, params.ratios)
+        ratio = _spread(tess, solution, flat, params.ratios)
         limit = params.ratios.budget_ratio
         if params.apex_offset is None and ratio > limit:
             raise WorkFailedError(
-                f"material budget: pattern/target diagonal ratio {ratio:.3f} exceeds "
-                f"1/s = {limit:.3f}"
+                f"material budget: polygon spread {ratio:.3f} exceeds 1/s = {limit:.3f}"
             )
     except WorkFailedError as exc:
         if params.full_method == "solve":
@@ -263,9 +277,43 @@ def _try_full_solve(
     return (offset, tess, solution, flat, [(offset, ratio)]), None
 
 
+def _crowded_boundary(target: Target) -> int:
+    """Boundary vertices with three or more faces (where the solved full perimeter fails).
+
+    A boundary tuck held flat contributes only its gap angle to the polygon corner at its
+    inner end; with two faces at the boundary vertex the inner star can make up the rest,
+    with three or more its triangles collapse (measured on every paper-size target).
+    """
+    from pmt_lab.design.geometry import topology
+
+    topo = topology(target.faces, len(target.vertices))
+    faces_at = np.bincount(target.faces.reshape(-1), minlength=len(target.vertices))
+    return int(np.sum(topo.boundary_vertex & (faces_at >= 3)))
+
+
 def _ratio(target: Target, flat: FlatPattern, ratios: ShrinkRatios) -> float:
     extent = np.ptp(design_to_lcd(flat.vertices, ratios), axis=0)
     return pattern_ratio((float(extent[0]), float(extent[1])), target.diagonal)
+
+
+def _spread(
+    tess: Tessellation, solution: SolveResult, flat: FlatPattern, ratios: ShrinkRatios
+) -> float:
+    corners = tess.corners
+    return polygon_spread_ratio(flat.vertices[corners], solution.vertices[corners], ratios)
+
+
+def budget_aim(params: DesignParameters) -> float:
+    """The polygon spread the apex-offset search aims at.
+
+    None and partial: ``budget_fill / s``, as much tuck material as the membrane can
+    pull in. Full: :data:`FULL_FILL` of that, i.e. the shallowest tucks the solve
+    reaches: the closed rod ring keeps the outline at its target length, so the tucks
+    only have to make the surface developable, and less material means less for the
+    membrane to gather.
+    """
+    fill = FULL_FILL if params.perimeter == "full" else params.budget_fill
+    return fill * params.ratios.budget_ratio
 
 
 def _next_offset(trials: list[tuple[float, float]], goal: float, lo: float, hi: float) -> float:
@@ -313,7 +361,7 @@ def fit_budget(
     limit = params.ratios.budget_ratio
     shown = ", ".join(f"{o:.2f}→{r:.2f}" for o, r in trials)
     raise WorkFailedError(
-        f"material budget: no apex depth gives a pattern/target diagonal ratio within "
+        f"material budget: no apex depth gives a polygon spread within "
         f"1/s = {limit:.3f} (tried {shown}); raise shrink (now {params.shrink})"
     )
 
@@ -325,18 +373,29 @@ def _search(
     trials: list[tuple[float, float]],
     progress: Progress | None,
 ) -> tuple[float, Tessellation, SolveResult, FlatPattern] | None:
-    goal = params.budget_fill * params.ratios.budget_ratio
+    goal = budget_aim(params)
     limit = params.ratios.budget_ratio
     lo, hi = 0.25, 1.0
     mine: list[tuple[float, float]] = []
     best: tuple[float, Tessellation, SolveResult, FlatPattern, float] | None = None
     offset = 0.45
     for _ in range(MAX_BUDGET_TRIALS):
+        if progress:
+            held = "boundary tucks held" if chain is not None else "boundary apexes free"
+            progress(f"solving at apex offset {offset:.3f} ({held})")
         try:
             tess, result, flat = _solve_at(target, params, offset, chain)
         except WorkFailedError as exc:
             logger.info("offset %.3f: %s", offset, exc)
+            if progress:
+                progress(f"apex offset {offset:.3f}: no valid design ({_short(exc)})")
             mine.append((offset, float("nan")))
+            if len(mine) >= 3 and not any(np.isfinite(r) for _, r in mine):
+                break  # three starts and none solves: this way of holding the boundary fails
+            if params.perimeter == "full" and any(
+                np.isfinite(r) and r <= limit and o > offset for o, r in mine
+            ):
+                break  # full aims at the shallowest tucks: the last start that solved
             # failing below a converged trial means too shallow, above one too deep
             if any(np.isfinite(r) and o > offset for o, r in mine):
                 lo = offset
@@ -346,16 +405,19 @@ def _search(
                 lo = offset
             offset = 0.5 * (lo + hi)
             continue
-        ratio = _ratio(target, flat, params.ratios)
+        ratio = _spread(tess, result, flat, params.ratios)
         mine.append((offset, ratio))
         if progress:
-            progress(f"apex offset {offset:.3f}: pattern/target ratio {ratio:.3f} (aim {goal:.3f})")
+            progress(
+                f"apex offset {offset:.3f}: polygon spread {ratio:.3f} (aim {goal:.3f}, "
+                f"limit 1/s {limit:.3f})"
+            )
         if ratio <= limit and (best is None or abs(ratio - goal) < abs(best[4] - goal)):
             best = (offset, tess, result, flat, ratio)
         if abs(ratio - goal) <= 0.01 * goal:
             break
         converged = [r for _, r in mine if np.isfinite(r)]
-        if len(converged) >= 2 and abs(converged[-1] - converged[-2]) < 0.005 * goal:
+        if len(converged) >= 2 and abs(converged[-1] - converged[-2]) < 0.02 * goal:
             break  # the ratio has reached a plateau in the offset: deeper starts do not help
         if ratio > goal:
             hi = offset
@@ -364,6 +426,12 @@ def _search(
         offset = _next_offset(mine, goal, lo, hi)
     trials.extend(mine)
     return None if best is None else best[:4]
+
+
+def _short(exc: Exception) -> str:
+    """The first clause of an error message, for a progress line."""
+    text = str(exc)
+    return text.split(":")[0] if len(text) > 90 else text
 
 
 def design(target: Target, params: DesignParameters, progress: Progress | None = None) -> Design:
@@ -401,7 +469,15 @@ def design(target: Target, params: DesignParameters, progress: Progress | None =
     solved: Solved | None = None
     if params.perimeter == "full":
         method = "construction"
-        if params.full_method != "construction":
+        crowded = _crowded_boundary(target)
+        if params.full_method == "auto" and crowded:
+            fallback = (
+                f"{crowded} boundary vertices have three or more faces: holding their tucks "
+                "flat leaves the next ring of polygon corners short of 360° (see "
+                "docs/design.md), so the solve is not tried"
+            )
+            say(f"full perimeter by construction ({crowded} crowded boundary vertices)")
+        elif params.full_method != "construction":
             solved, fallback = _try_full_solve(target, params, say)
             method = "solve" if solved is not None else "construction"
     if solved is not None:
@@ -420,16 +496,17 @@ def design(target: Target, params: DesignParameters, progress: Progress | None =
                 raise
             logger.info("boundary chain ratio not reachable at offset %.3f: apexes free", offset)
             tess, solution, flat = _solve_at(target, params, offset, None)
-        trials = [(offset, _ratio(target, flat, params.ratios))]
+        trials = [(offset, _spread(tess, solution, flat, params.ratios))]
         if trials[0][1] > params.ratios.budget_ratio:
             logger.warning(
-                "apex offset %.3f: pattern/target ratio %.3f exceeds the material budget 1/s = "
+                "apex offset %.3f: polygon spread %.3f exceeds the material budget 1/s = "
                 "%.3f (recorded as budget_ok = false)",
                 offset,
                 trials[0][1],
                 params.ratios.budget_ratio,
             )
     timings["solve_and_unfold"] = time.perf_counter() - t0
+    say(f"assigning rods and membrane ({params.perimeter} perimeter)")
     t1 = time.perf_counter()
     materials = assign(
         tess, solution.vertices, flat.vertices, params.ratios, params.perimeter, params.placement

@@ -526,12 +526,44 @@ def _residuals(problem: Problem, x: FloatArray) -> tuple[float, float, float]:
     return dev_max, float(np.max(np.abs(rig))), perimeter
 
 
+def worst_stars(problem: Problem, x: FloatArray, count: int = 3) -> str:
+    """The target vertices whose stars are furthest from developable, for a message.
+
+    Each tessellation vertex with an angle-sum row belongs to a target vertex (its star
+    or the polygon corner at it); the worst residual per target vertex is reported with
+    the vertex's position (mm) and whether it is on the outline.
+    """
+    dev, _ = problem.developability(x, jacobian=False)
+    if not len(dev):
+        return "no interior stars"
+    tess = problem.tess
+    owner = tess.vertex_target[problem.interior_vertices]
+    worst = np.zeros(len(tess.target.vertices))
+    np.maximum.at(worst, owner, np.abs(dev))
+    order = np.argsort(-worst)[:count]
+    from pmt_lab.design.geometry import topology
+
+    ttopo_boundary = topology(tess.target.faces, len(tess.target.vertices)).boundary_vertex
+    parts = []
+    for v in order.tolist():
+        if worst[v] <= tol.constraint:
+            break
+        p = tess.target.vertices[v]
+        where = "on the outline" if ttopo_boundary[v] else "inside"
+        parts.append(
+            f"target vertex {v} at ({p[0]:.1f}, {p[1]:.1f}, {p[2]:.1f}) mm ({where}): angle sum "
+            f"off by {np.degrees(worst[v]):.2g}°"
+        )
+    return "; ".join(parts) if parts else "every star developable"
+
+
 def _fail(problem: Problem, x: FloatArray, where: str) -> None:
     dev, rig, perimeter = _residuals(problem, x)
     raise WorkFailedError(
         f"solver did not converge in {where}: developability residual {dev:.3e} rad, "
-        f"rigidity {rig:.3e}, perimeter {perimeter:.3e} rad (try a smaller shrink or a "
-        "deeper apex offset)"
+        f"rigidity {rig:.3e}, perimeter {perimeter:.3e} rad; worst stars: "
+        f"{worst_stars(problem, x)} (try a larger shrink, another apex offset or a coarser "
+        "cell)"
     )
 
 
@@ -639,4 +671,4 @@ def _iterate(problem: Problem, x: FloatArray) -> tuple[FloatArray, int, bool, li
     return x, iteration, converged, history
 
 
-__all__ = ["CLASS_SIGN", "Problem", "SolveResult", "SolverOptions", "solve"]
+__all__ = ["CLASS_SIGN", "Problem", "SolveResult", "SolverOptions", "solve", "worst_stars"]

@@ -81,7 +81,7 @@ def test_write_all_files(tmp_path: Path) -> None:
         "note": "",
     }
     assert report["solver"]["developability_residual_rad"] < 1e-9
-    assert report["pattern_to_target_ratio"] <= report["budget_ratio_limit"]
+    assert report["polygon_spread_ratio"] <= report["budget_ratio_limit"]
     assert 0 < report["rod_area_fraction"] < 1
     assert report["raster"]["ring_closed"] is True
     assert "numpy" in report["versions"]
@@ -191,6 +191,4 @@ def test_truncated_design_exports_flat_cap_edges(tmp_path: Path) -> None:
     files = write_all(d, tmp_path)
     report = json.loads(Path(str(files["report"])).read_text())
     assert report["parameters"]["truncate"] == 0.2
-    assert report["budget_ok"] == (
-        report["pattern_to_target_ratio"] <= report["budget_ratio_limit"]
-    )
+    assert report["budget_ok"] == (report["polygon_spread_ratio"] <= report["budget_ratio_limit"])

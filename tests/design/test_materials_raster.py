@@ -112,11 +112,11 @@ def test_frames_map_design_lengths_to_the_lcd_and_back() -> None:
 def test_design_meets_the_material_budget() -> None:
     d = small_design("gyroid")
     limit = d.parameters.ratios.budget_ratio
-    assert d.pattern_ratio <= limit
+    assert d.budget_ok and d.spread_ratio <= limit
     # the chosen offset is the trial closest to the aim among those within the limit
     aim = 0.98 * limit
     within = [r for _, r in d.budget_trials if np.isfinite(r) and r <= limit]
-    assert abs(d.pattern_ratio - aim) == pytest.approx(min(abs(r - aim) for r in within))
+    assert abs(d.spread_ratio - aim) == pytest.approx(min(abs(r - aim) for r in within))
 
 
 def test_raster_rods_are_single_components_of_the_expected_width() -> None:
