@@ -417,7 +417,7 @@ def _search(
         if abs(ratio - goal) <= 0.01 * goal:
             break
         converged = [r for _, r in mine if np.isfinite(r)]
-        if len(converged) >= 2 and abs(converged[-1] - converged[-2]) < 0.02 * goal:
+        if len(converged) >= 2 and abs(converged[-1] - converged[-2]) < 0.005 * goal:
             break  # the ratio has reached a plateau in the offset: deeper starts do not help
         if ratio > goal:
             hi = offset
