@@ -21,6 +21,7 @@ import queue
 import re
 import threading
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -230,8 +231,8 @@ class Notifier:
         self.retry_delay = retry_delay
         self.retry_max_delay = retry_max_delay
         self.stopping = threading.Event()
-        self.delivered: list[tuple[str, Notice]] = []
-        """``(destination, notice)`` of every delivery that succeeded, in order."""
+        self.delivered: deque[tuple[str, Notice]] = deque(maxlen=1000)
+        """``(destination, notice)`` of the last 1000 deliveries that succeeded, in order."""
         self._destinations = [_Destination(name, send, self) for name, send in destinations]
         self._closed = False
 
@@ -408,9 +409,11 @@ class RunNotices:
     prompt_idle: float = 300.0
     _last_contact: float | None = field(default=None, init=False)
 
+    def __post_init__(self) -> None:
+        self._titles = {s.name: (s.title or s.name) for s in self.steps}
+
     def _title(self, step: str | None) -> str:
-        titles = {s.name: (s.title or s.name) for s in self.steps}
-        return titles.get(step or "", step or "")
+        return self._titles.get(step or "", step or "")
 
     def _next(self, step: str | None) -> str:
         names = [s.name for s in self.steps]
