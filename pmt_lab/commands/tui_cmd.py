@@ -179,6 +179,8 @@ def run(args: argparse.Namespace) -> int:
     context = build_context(
         settings, db, operator, simulated=simulated, speed=float(getattr(args, "speed", 1.0))
     )
+    if os.environ.get(SERVED_CLIENT_ENV):
+        log_served_app(settings.database.data_dir / "logs" / "served.log")
     watch_only = bool(getattr(args, "watch", False))
     notifier = None if watch_only else station_notifier(settings, db, operator)
     context.notifier, context.prompt_idle = notifier, settings.notify.prompt_idle
@@ -196,6 +198,18 @@ def run(args: argparse.Namespace) -> int:
 
 #: Set by ``pmt-lab serve`` for the app it starts per browser: the browser's address.
 SERVED_CLIENT_ENV = "PMT_SERVE_CLIENT"
+
+
+def log_served_app(path: Path) -> None:
+    """Warnings of an app served to a browser go to ``path`` too: textual-serve keeps the
+    app's stderr only in memory, and a 36 h run's device faults must be findable."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    handler = logging.FileHandler(path, encoding="utf-8")
+    handler.setLevel(logging.WARNING)
+    handler.setFormatter(
+        logging.Formatter(f"%(asctime)s [{os.getpid()}] %(levelname)s %(name)s: %(message)s")
+    )
+    logging.getLogger().addHandler(handler)
 
 
 def take_bench(context: Any, settings: Settings, operator: str, *, watch_only: bool) -> None:

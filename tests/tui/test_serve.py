@@ -194,6 +194,7 @@ def test_the_served_tui_in_headless_chromium(
     browser.screenshot(shot)
     assert shot.stat().st_size > 10_000
     assert (tmp_path / "served-run-screen.png").stat().st_size > 10_000
+    assert (tmp_path / "logs" / "served.log").exists()  # the served app's warnings
 
 
 def test_a_second_tui_watches_and_is_told_who_holds_the_bench(tmp_path: Path) -> None:
