@@ -121,16 +121,35 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="do not store the design in the configured database (files only)",
     )
     parser.add_argument(
+        "--optimize",
+        action="store_true",
+        help="inverse design through the forward model: move the flat pattern until the "
+        "predicted film's visible side lands on the target (adjoint quasi-Newton)",
+    )
+    parser.add_argument(
+        "--max-iterations",
+        type=int,
+        default=20,
+        metavar="N",
+        help="--optimize: most iterations (default 20)",
+    )
+    parser.add_argument(
+        "--max-seconds",
+        type=float,
+        metavar="S",
+        help="--optimize: wall-time budget, s (Ctrl-C also stops it and keeps the best)",
+    )
+    parser.add_argument(
         "--correct",
         type=int,
         default=0,
         metavar="N",
-        help="closed-loop correction with the forward morph model: N iterations",
+        help="alias of --optimize --max-iterations N (the old correction loop is replaced)",
     )
     parser.add_argument(
         "--morph-resolution",
         default="coarse",
-        help="forward-model resolution for --correct: coarse, fine or an edge length in mm",
+        help="forward-model resolution for --optimize: coarse, fine or an edge length in mm",
     )
     add_db_option(parser)
     add_operator_option(parser)
@@ -256,10 +275,23 @@ def _run(
         sys.stderr.write(f"design: {message}\n")
 
     resolution: Resolution = "coarse"
+    iterations = args.max_iterations
     if args.correct:
         # checked before designing: a typo should not cost a design
         if not 0 < args.correct <= 20:
             raise BadInputError(f"--correct must be in 1..20, got {args.correct}")
+        progress(
+            f"--correct {args.correct} is an alias of --optimize --max-iterations "
+            f"{args.correct}: the membrane-length correction loop was replaced by the "
+            "adjoint optimiser"
+        )
+        iterations = args.correct
+    optimizing = bool(args.optimize or args.correct)
+    if optimizing:
+        if not 0 <= iterations <= 1000:
+            raise BadInputError(f"--max-iterations must be in 0..1000, got {iterations}")
+        if args.max_seconds is not None and not args.max_seconds > 0:
+            raise BadInputError(f"--max-seconds must be > 0, got {args.max_seconds}")
         try:
             resolution = float(args.morph_resolution)
         except ValueError:
@@ -299,27 +331,38 @@ def _run(
         ratios=ratios,
     )
     result = design_with_remedies(target, params, progress, source)
-    correction = None
-    if args.correct:
-        from pmt_lab.morph.correct import correct
+    optimized = None
+    if optimizing:
+        from pmt_lab.morph.optimize import OptimizeOptions, optimize
 
-        correction = correct(result, args.correct, resolution=resolution, progress=progress)
-        result = correction.design
+        optimized = optimize(
+            result,
+            OptimizeOptions(iterations=iterations, seconds=args.max_seconds, resolution=resolution),
+            progress=progress,
+        )
+        result = optimized.design
     out_dir = Path(args.out) if args.out else Path(f"design-{name}")
     files = write_all(result, out_dir)
+    if optimized is not None:
+        from pmt_lab.morph.optimize_report import write_outputs
+
+        files.update(write_outputs(optimized, out_dir))
     store, store_note = _storing(args, exists, where)
     design_id = None
     if store and db is not None and actor is not None:
         prediction = None
-        if correction is not None:
-            best = correction.history[correction.best_iteration]
+        if optimized is not None:
+            pred = optimized.prediction
             prediction = (
-                float(best["mean_deviation_pct"]),
+                pred.mean_deviation_pct,
                 {
-                    "source": "design --correct",
-                    "iteration": correction.best_iteration,
-                    "max_deviation_pct": best["max_deviation_pct"],
+                    "source": "design --optimize",
+                    "max_deviation_pct": pred.max_deviation_pct,
+                    "star_flips": pred.star_flips,
+                    "stability_margin": pred.stability_margin,
                     "resolution": str(args.morph_resolution),
+                    "iterations": optimized.iterations,
+                    "scored": "visible side",
                 },
             )
         design_id = _store(
@@ -358,12 +401,20 @@ def _run(
         "database": where if design_id is not None else None,
         "store_note": store_note,
     }
-    if correction is not None:
-        summary["correction"] = {
-            "iterations": args.correct,
-            "best_iteration": correction.best_iteration,
-            "deviation_per_iteration": correction.history,
-        }
+    if optimized is not None:
+        summary["prediction"] = optimized.prediction.as_dict()
+        summary["optimization"] = optimized.optimization_dict()
+        if args.correct:
+            # the old key, for callers of the alias: the iterations as the optimiser ran them
+            rows = [{**row, "converged": True} for row in optimized.history]
+            objectives = [row["objective"] for row in rows]
+            best = objectives.index(min(objectives))
+            summary["correction"] = {
+                "iterations": args.correct,
+                "best_iteration": best,
+                "deviation_per_iteration": rows,
+                "note": "alias of --optimize",
+            }
     progress(f"wrote {out_dir} in {seconds:.1f} s")
     if args.json:
         print(json.dumps(summary))
@@ -387,4 +438,12 @@ def _run(
             print(f"{key:<9} {path if path else '(not written)'}")
         if design_id is not None:
             print(f"stored    design {design_id}" + (f", sample {sample[1]}" if sample else ""))
+        if optimized is not None:
+            pred, start_pred = optimized.prediction, optimized.initial
+            print(
+                f"predicted {pred.mean_deviation_pct:.2f} % mean, {pred.max_deviation_pct:.2f} % "
+                f"max (visible side; start {start_pred.mean_deviation_pct:.2f} %), "
+                f"{pred.star_flips}/{pred.stars} flips, {optimized.iterations} iterations "
+                f"in {optimized.seconds:.0f} s ({optimized.stopped})"
+            )
     return 0

@@ -29,7 +29,7 @@ import logging
 import tempfile
 import time
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -56,9 +56,9 @@ PANEL_WEIGHT = 100.0
 PANEL_MARGIN = 1.0
 #: Armijo constant and most halvings of the line search.
 ARMIJO = 1e-4
-LINE_SEARCH_STEPS = 6
+LINE_SEARCH_STEPS = 5
 #: Halvings of a pattern step whose equilibrium Newton cannot reach directly.
-PATH_DEPTH = 3
+PATH_DEPTH = 1
 #: Printer pixels a rod must be wide at least.
 MIN_ROD_PIXELS = 2.0
 
@@ -195,6 +195,9 @@ class OptimizeResult:
         Why the loop ended (``iterations``, ``time``, ``cancelled``, ``no descent``).
     variables
         Design variables (2 × pattern vertices).
+    evaluation
+        The evaluation of the reported prediction's visible side (registered mesh and
+        per-vertex deviation: the deviation map).
     """
 
     design: Design
@@ -206,6 +209,7 @@ class OptimizeResult:
     seconds: float = 0.0
     stopped: str = "iterations"
     variables: int = 0
+    evaluation: Any = field(default=None, repr=False)
 
     def optimization_dict(self) -> dict[str, Any]:
         """The ``optimization`` block of design.json and the JSON output."""
@@ -556,6 +560,7 @@ def optimize(
     assert model is not None
     sides = StarSides(info, model.mesh.vertices)
     initial, ev = predict(start, target, sides, opts.resolution)
+    start_evaluation = ev
     say(
         f"start: mean {initial.mean_deviation_pct:.2f} %, max {initial.max_deviation_pct:.2f} % "
         f"(visible side), {initial.star_flips}/{initial.stars} flips, branch {initial.branch}"
@@ -716,12 +721,16 @@ def optimize(
         start.report,
         model,
     )
-    loop_prediction, _ = predict(loop_result, target, sides, opts.resolution, margin)
+    loop_prediction, evaluation = predict(loop_result, target, sides, opts.resolution, margin)
     loop_prediction.converged = eq.converged
     changed = accepted > 0 and not np.array_equal(p_best, p0)
     out_design = corrected_design(design, p_best) if changed else design
     prediction = loop_prediction
-    if opts.verify:
+    if not changed:
+        # the start design is what was morphed from its own bitmap at the start
+        prediction = replace(initial, stability_margin=margin)
+        evaluation = start_evaluation
+    elif opts.verify:
         say("checking: rasterised, re-meshed and morphed from flat")
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp) / "result"
@@ -735,7 +744,7 @@ def optimize(
             solver = adj.EquilibriumSolver(cm, linear_solver=opts.linear_solver)
             check_eq = solver.solve(np.asarray(check.vertices))
             check_margin = solver.stability_margin(check_eq)
-        prediction, _ = predict(check, target, check_sides, opts.resolution, check_margin)
+        prediction, evaluation = predict(check, target, check_sides, opts.resolution, check_margin)
     seconds = time.perf_counter() - began
     say(
         f"result: mean {prediction.mean_deviation_pct:.2f} %, max "
@@ -753,6 +762,7 @@ def optimize(
         seconds=seconds,
         stopped=stopped,
         variables=p0.size,
+        evaluation=evaluation,
     )
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -129,7 +130,7 @@ def test_morph_keeps_its_prediction_on_the_stored_design(
     assert json.loads(capsys.readouterr().out)["store_note"] == "--no-store"
 
 
-def test_design_correct_keeps_the_best_prediction_on_the_stored_design(
+def test_design_optimize_writes_and_stores_its_prediction(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     from pmt_lab.config import load_settings
@@ -137,17 +138,58 @@ def test_design_correct_keeps_the_best_prediction_on_the_stored_design(
     from pmt_lab.db.models import Design
 
     url = f"sqlite:///{tmp_path / 'station.db'}"
-    args = ["design", "dome", "--rings", "1", "--diagonal", "36", "--out", str(tmp_path / "d")]
-    extra = ["--correct", "1", "--morph-resolution", "2.2", "--db", url, "--store", "--json"]
+    out = tmp_path / "d"
+    args = ["design", "dome", "--rings", "1", "--diagonal", "36", "--out", str(out)]
+    budget = ["--optimize", "--max-iterations", "0", "--morph-resolution", "2.2"]
+    extra = [*budget, "--db", url, "--store", "--json"]
     assert main([*args, *extra]) == 0
-    summary = json.loads(capsys.readouterr().out)
-    correction = summary["correction"]
-    best = correction["deviation_per_iteration"][correction["best_iteration"]]
+    captured = capsys.readouterr()
+    assert "iteration 0: objective" in captured.err  # a progress line per iteration
+    summary = json.loads(captured.out)
+    prediction = summary["prediction"]
+    for key in ("mean_deviation_pct", "max_deviation_pct", "star_flips", "stability_margin"):
+        assert prediction[key] is not None
+    assert prediction["resolution"] == 2.2
+    optimization = summary["optimization"]
+    assert optimization["iterations"] == 0 and optimization["history"][0]["iteration"] == 0
+    assert prediction["stability_margin"] > 0
+    report = json.loads((out / "design.json").read_text(encoding="utf-8"))
+    assert report["prediction"] == prediction
+    assert report["optimization"]["history"] == optimization["history"]
+    assert (out / "optimization.png").stat().st_size > 0
+    assert (out / "prediction.png").stat().st_size > 0
     db = open_database(load_settings(None, {"database.url": url}).settings)
     try:
         with db.read() as session:
             row = session.get(Design, summary["design_id"])
             assert row is not None
-            assert row.predicted_deviation_pct == pytest.approx(best["mean_deviation_pct"])
+            assert row.predicted_deviation_pct == pytest.approx(prediction["mean_deviation_pct"])
     finally:
         db.dispose()
+
+
+def test_design_correct_is_an_alias_of_optimize(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    from pmt_lab.errors import BadInputError
+
+    seen: list[Any] = []
+
+    def stop(design: Any, options: Any, **kwargs: Any) -> Any:
+        seen.append(options)
+        raise BadInputError("stopped by the test")
+
+    monkeypatch.setattr("pmt_lab.morph.optimize.optimize", stop)
+    args = ["design", "dome", "--rings", "1", "--diagonal", "36", "--out", str(tmp_path / "d")]
+    assert main([*args, "--correct", "3", "--morph-resolution", "2.2"]) == 2
+    assert "alias of --optimize --max-iterations 3" in capsys.readouterr().err
+    assert seen[0].iterations == 3 and seen[0].resolution == 2.2
+
+
+def test_design_optimize_refuses_a_bad_budget_before_designing(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    out = tmp_path / "d"
+    assert main(["design", "dome", "--optimize", "--max-seconds", "-1", "--out", str(out)]) == 2
+    assert "--max-seconds must be > 0" in capsys.readouterr().err
+    assert not out.exists()
