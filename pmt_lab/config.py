@@ -23,6 +23,7 @@ import functools
 import getpass
 import inspect
 import os
+import re
 import socket
 import tomllib
 from collections.abc import Mapping
@@ -31,7 +32,15 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any, Literal
 
 import platformdirs
-from pydantic import BaseModel, ConfigDict, Field, SecretStr, ValidationError, field_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    SecretStr,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 from pydantic_settings import BaseSettings, EnvSettingsSource, SettingsConfigDict
 
 from pmt_lab.errors import BadInputError
@@ -78,6 +87,10 @@ class StationSection(_Section):
 
     operator: str = Field(default_factory=_default_operator, min_length=1, max_length=64)
     """Operator recorded when a command does not name one (default: the login name)."""
+
+    max_consecutive_faults: int = Field(default=3, ge=1, le=100)
+    """Faults of one protocol step in a row after which the run stops, safe and paused,
+    with the reason (instead of being retried without end), 1 to 100."""
 
 
 class DatabaseSection(_Section):
@@ -204,6 +217,17 @@ class LampSection(DeviceSection):
 
     max_current: float = Field(default=1.0, gt=0.0, le=10.0)
     """Station limit on the LED current in A (the LED's rating), above 0 and at most 10."""
+
+    @model_validator(mode="after")
+    def _current_within_limit(self) -> LampSection:
+        # refused at start: the driver would refuse it only at the post-cure, 36 protocol
+        # hours into a run
+        if self.current > self.max_current:
+            raise ValueError(
+                f"lamp.current {self.current:g} A is above lamp.max_current "
+                f"{self.max_current:g} A (the LED's limit); lower the current or raise the limit"
+            )
+        return self
 
 
 class RadiometerSection(DeviceSection):
@@ -353,6 +377,10 @@ def _read_toml(path: Path) -> dict[str, Any]:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise BadInputError(f"cannot read config file {path}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        raise BadInputError(
+            f"config file {path} is not UTF-8 text (byte {exc.start}); TOML files are UTF-8"
+        ) from None
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -409,7 +437,17 @@ def _describe_error(
             continue
         shown = "<redacted>" if is_secret(name) else repr(value)
         lines.append(f"{origin}: field {name} = {shown}: {error['msg']}{_field_constraints(loc)}")
-    return "invalid config:\n  " + "\n  ".join(lines)
+    return redact_urls("invalid config:\n  " + "\n  ".join(lines))
+
+
+#: ``scheme://user:password@``: the password part of a URL's user information.
+_URL_PASSWORD = re.compile(r"(?P<head>[A-Za-z][\w+.-]*://[^\s:/@'\"]*:)[^\s@'\"]*@")
+
+
+def redact_urls(text: str) -> str:
+    """``text`` with the password of every URL in it replaced by ``***``: a value that
+    fails validation (a bad port, say) is shown to say what is wrong, never its secret."""
+    return _URL_PASSWORD.sub(r"\g<head>***@", text)
 
 
 def _env_values() -> dict[str, Any]:
@@ -482,7 +520,7 @@ def _url_has_password(url: object) -> bool:
 
     try:
         return make_url(url).password is not None
-    except ArgumentError:
+    except (ArgumentError, ValueError):  # ValueError: a port that is not a number
         return False
 
 

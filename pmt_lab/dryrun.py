@@ -14,9 +14,11 @@ from __future__ import annotations
 import asyncio
 import datetime as dt
 import io
+import shutil
 import logging
 import tempfile
 import time
+import uuid
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -348,7 +350,13 @@ async def run_dry(
     simulated bench's long work (the film's forward model).
     """
     start = time.perf_counter()
-    usb = Path(config.usb_folder) if config.usb_folder else None
+    # the simulated USB stick lives under the data folder (a resume after a reboot finds
+    # the job on it; the system's temporary folder may be gone), removed when the run ends
+    usb = (
+        Path(config.usb_folder)
+        if config.usb_folder
+        else settings.database.data_dir / "dry-run" / f"usb-{uuid.uuid4().hex[:12]}"
+    )
     settings = _seeded(settings, config.seed)
     sample_id = _new_sample(db, actor)[0] if resume_run is None else None
     bitmap, what = await asyncio.to_thread(exposure_bitmap, db, settings, actor, config, sample_id)
@@ -368,6 +376,7 @@ async def run_dry(
                 clock=clock,
                 devices=station,
                 operator=ScriptedOperator(),
+                max_faults=settings.station.max_consecutive_faults,
             )
             config.usb_folder = str(station.printer.usb_folder)
             with db.write() as session:
@@ -389,6 +398,7 @@ async def run_dry(
                 clock=clock,
                 devices=station,
                 operator=ScriptedOperator(),
+                max_faults=settings.station.max_consecutive_faults,
             )
         with db.read() as session:
             row = session.get(Run, run.run_id)
@@ -419,6 +429,8 @@ async def run_dry(
         finally:
             if notifier is not None:
                 await asyncio.to_thread(notifier.close, settings.notify.drain)
+    if status != "paused" and usb.parent == settings.database.data_dir / "dry-run":
+        shutil.rmtree(usb, ignore_errors=True)  # the run is over: nothing reads the stick
     return summarise(db, run.run_id, status, time.perf_counter() - start, what)
 
 

@@ -81,6 +81,18 @@ class UvInterrupted(Exception):
     """A pause cut a UV phase short: the source is off, the step is interrupted."""
 
 
+class FaultLimitReached(Exception):
+    """A step faulted :attr:`ProtocolRun.max_faults` times in a row: the run stops,
+    safe and paused, instead of retrying without end."""
+
+
+#: Faults of one step in a row after which the run stops paused (the default of
+#: ``station.max_consecutive_faults``): a fault that is not cleared — a folder gone, a
+#: config outside a device's limits — would otherwise be retried for ever by a scripted
+#: operator, with the clock standing still and the event log growing.
+MAX_CONSECUTIVE_FAULTS = 3
+
+
 #: Why a UV phase was cut short when it was the operator's pause.
 PAUSED_UV = "paused by the operator"
 
@@ -426,7 +438,13 @@ class ProtocolRun:
         operator: Operator,
         suspend_poll: float = 5.0,
         suspend_limit: float = 600.0,
+        max_faults: int = MAX_CONSECUTIVE_FAULTS,
     ) -> None:
+        if max_faults < 1:
+            raise ValueError(f"max_faults must be at least 1, got {max_faults}")
+        self.max_faults = max_faults
+        """Faults of one step in a row (this session) after which the run stops paused."""
+        self._faults: dict[str, int] = {}
         self.protocol = protocol
         self.params = params
         self.recorder = recorder
@@ -736,6 +754,8 @@ class ProtocolRun:
             return await self._end("aborted", "abort", self._abort_reason or str(exc) or "aborted")
         except RunScrapped as exc:
             return await self._end("scrapped", "scrap", str(exc), sample_status="scrapped")
+        except FaultLimitReached as exc:
+            return await self._stop_here(str(exc))
         return await self._end("completed", "end of run", None, sample_status="done")
 
     async def _stop_here(self, reason: str) -> str:
@@ -808,6 +828,7 @@ class ProtocolRun:
                 continue
             state.status = "done"
             state.finished_at = self.clock.monotonic()
+            self._faults.pop(step.name, None)
             await self.commit(
                 sample_status=step.sample_status_after,
                 events=[
@@ -830,6 +851,12 @@ class ProtocolRun:
         await self.commit(
             status="paused", events=[EventRecord("step.fault", {"error": message}, step.name)]
         )
+        faults = self._faults[step.name] = self._faults.get(step.name, 0) + 1
+        if faults >= self.max_faults:
+            raise FaultLimitReached(
+                f"{step.name} faulted {faults} times in a row (limit {self.max_faults}): "
+                f"{message}; clear the cause, then resume"
+            )
         ctx = StepContext(self, step, state)
         choice = await ctx.choose(
             f"fault/{step.name}",

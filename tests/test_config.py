@@ -163,3 +163,32 @@ def test_uncommented_default_file_is_valid(tmp_path: Path) -> None:
     cfg = _write(tmp_path / "full.toml", "\n".join(lines))
     settings = load_settings(cfg).settings
     assert settings.lamp.irradiance == 20.0
+
+
+def test_a_lamp_current_above_its_limit_is_refused_at_start(tmp_path: Path) -> None:
+    """lamp.current 5 A over max_current 1 A was accepted and failed 36 protocol-hours
+    into a run, at the post-cure."""
+    path = _write(tmp_path / "c.toml", "[lamp]\ncurrent = 5.0\nmax_current = 1.0\n")
+    with pytest.raises(BadInputError, match=r"lamp.current 5 A is above lamp.max_current 1 A"):
+        load_settings(path)
+    assert load_settings(path, {"lamp.max_current": "6"}).settings.lamp.current == 5.0
+
+
+def test_consecutive_fault_limit_is_a_bounded_setting(tmp_path: Path) -> None:
+    assert load_settings().settings.station.max_consecutive_faults == 3
+    path = _write(tmp_path / "c.toml", "[station]\nmax_consecutive_faults = 0\n")
+    with pytest.raises(BadInputError, match="max_consecutive_faults"):
+        load_settings(path)
+
+
+def test_a_password_in_a_bad_url_is_never_printed(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A URL with a password and a port that is not a number: config show printed
+    ``field database.url = 'postgresql+psycopg://pmt:hunter2@…'``."""
+    url = "postgresql+psycopg://pmt:hunter2@db.example:54x2/pmt"
+    monkeypatch.setenv("PMT_LAB_DATABASE__URL", url)
+    assert main(["config", "show"]) == 2
+    err = capsys.readouterr().err
+    assert "hunter2" not in err
+    assert "pmt:***@db.example:54x2" in err

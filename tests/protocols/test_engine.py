@@ -521,3 +521,87 @@ async def test_a_put_off_fault_decision_stops_the_run_resumably(db: Database) ->
     kinds = [kind for _, kind in _events(db, run.run_id)]
     assert "step.fault" in kinds and kinds[-2:] == ["devices.safe", "run.stopped"]
     assert devices.lamp_on is False
+
+
+def _faults_and_stops(db: Database, run_id: int) -> tuple[int, list[str]]:
+    with db.read() as session:
+        events = list(session.scalars(select(Event).where(Event.run_id == run_id)))
+    faults = sum(e.kind == "step.fault" for e in events)
+    return faults, [str(e.payload.get("reason")) for e in events if e.kind == "run.stopped"]
+
+
+async def test_a_step_that_always_faults_stops_the_run_paused_after_the_limit(
+    db: Database,
+) -> None:
+    """The scripted operator answers every fault with 'retry': without a limit the run
+    retried for ever (virtual time standing still, 450 events/s into the log)."""
+    devices = FakeDevices()
+    devices.fail_next = 10**9  # never cleared
+    run = _new_run(db, ScriptedOperator(measure_default=lambda r: 5.0), devices, weighings=1)
+    assert run.max_faults == 3
+    assert await asyncio.wait_for(run.execute(), timeout=30) == "paused"
+    faults, stops = _faults_and_stops(db, run.run_id)
+    assert faults == 3
+    assert len(stops) == 1
+    assert "cure faulted 3 times in a row (limit 3)" in stops[0]
+    assert "OSError: lamp controller lost" in stops[0]
+    assert len(_events(db, run.run_id)) < 40
+    assert not devices.lamp_on and run.status == "paused"
+    with db.read() as session:
+        row = session.get(Run, run.run_id)
+        assert row is not None and row.status == "paused"
+
+
+async def test_killed_then_resumed_with_an_always_faulting_step_ends_paused(
+    db: Database,
+) -> None:
+    """Killed mid-run, resumed into a step whose fault is never cleared: each resume
+    tries the limit's number of times, then stops paused with the reason — a bounded
+    number of events per resume, however often it is resumed."""
+    devices = FakeDevices()
+
+    def crash_on_first_wash(request: Any) -> None:
+        raise Crash()
+
+    first = _new_run(
+        db,
+        ScriptedOperator(
+            measure_default=lambda r: 5.0, answers={"wash/start": crash_on_first_wash}
+        ),
+        devices,
+        weighings=1,
+    )
+    with pytest.raises(Crash):
+        await first.execute()
+    devices.fail_next = 10**9
+    counts = []
+    for resume in range(3):
+        resumed = ProtocolRun.open(
+            {"toy": TOY},
+            first.run_id,
+            db,
+            ACTOR,
+            clock=VirtualClock(),
+            devices=devices,
+            operator=ScriptedOperator(measure_default=lambda r: 5.0),
+            max_faults=2,
+        )
+        assert await asyncio.wait_for(resumed.execute(), timeout=30) == "paused"
+        faults, stops = _faults_and_stops(db, first.run_id)
+        assert faults == 2 * (resume + 1)
+        assert len(stops) == resume + 1
+        assert "cure faulted 2 times in a row (limit 2)" in stops[-1]
+        counts.append(len(_events(db, first.run_id)))
+    # the same, bounded number of events per resume
+    assert counts[2] - counts[1] == counts[1] - counts[0] < 20
+    with pytest.raises(ValueError, match="max_faults"):
+        _ = ProtocolRun.open(
+            {"toy": TOY},
+            first.run_id,
+            db,
+            ACTOR,
+            clock=VirtualClock(),
+            devices=devices,
+            operator=ScriptedOperator(),
+            max_faults=0,
+        )
