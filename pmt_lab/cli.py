@@ -147,3 +147,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         sys.stderr.write("pmt-lab: interrupted\n")
         return 130
+    except Exception as exc:
+        from pmt_lab.commands.failures import translate
+
+        known = translate(exc)  # bad input met inside a library: a message, not a traceback
+        if known is None:
+            raise
+        sys.stderr.write(f"pmt-lab: {known}\n")
+        return known.exit_code

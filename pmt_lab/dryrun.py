@@ -14,8 +14,8 @@ from __future__ import annotations
 import asyncio
 import datetime as dt
 import io
-import shutil
 import logging
+import shutil
 import tempfile
 import time
 import uuid

@@ -23,6 +23,7 @@ import time
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+from pmt_lab.commands.bounds import real, whole
 from pmt_lab.commands.common import (
     add_db_option,
     add_json_option,
@@ -60,17 +61,47 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     parser.add_argument("--printer", choices=sorted(PRINTERS), default=DEFAULT_PRINTER)
     parser.add_argument("--out", metavar="DIR", help="output folder (default: ./design-TARGET)")
-    parser.add_argument("--rings", type=int, help="built-in targets: hexagonal rings (cell count)")
     parser.add_argument(
-        "--diagonal", type=float, help="built-in targets: bounding-box diagonal, mm"
+        "--rings", type=whole(1, 1000), help="built-in targets: hexagonal rings (cell count)"
     )
-    parser.add_argument("--remesh", type=float, metavar="MM", help="subdivide to this edge length")
     parser.add_argument(
-        "--cells", type=int, metavar="N", help="resample into about N cells (triangles)"
+        "--diagonal",
+        type=real(10.0, 400.0, unit="mm"),
+        help="built-in targets: bounding-box diagonal, mm",
+    )
+    parser.add_argument(
+        "--remesh",
+        type=real(0.0, 100.0, low_open=True, unit="mm"),
+        metavar="MM",
+        help="subdivide to this edge length",
+    )
+    parser.add_argument(
+        "--shrink", type=real(0.0, 0.5), default=0.45, help="tessellation shrink (0-0.5)"
+    )
+    parser.add_argument(
+        "--apex-offset", type=real(-100.0, 100.0), help="fix the apex offset (else searched)"
+    )
+    parser.add_argument(
+        "--truncate", type=real(0.0, 1.0), default=0.0, help="truncated stars: cap size"
+    )
+    parser.add_argument(
+        "--twist", type=real(-180.0, 180.0), default=0.0, help="truncated stars: twist, degrees"
+    )
+    parser.add_argument(
+        "--rod-width",
+        type=real(0.0, 10.0, low_open=True, unit="mm"),
+        default=0.25,
+        help="rod width on the LCD, mm",
+    )
+    parser.add_argument(
+        "--cells",
+        type=whole(1, 100_000),
+        metavar="N",
+        help="resample into about N cells (triangles)",
     )
     parser.add_argument(
         "--cell-size",
-        type=float,
+        type=real(0.0, 100.0, low_open=True, unit="mm"),
         metavar="MM",
         help="resample into cells of this edge length (mesh files default to the paper's "
         "cell, about 96 cells on a 60 mm target)",
@@ -80,13 +111,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         action="store_true",
         help="mesh files: use the file's own triangles as the cells (no resampling)",
     )
-    parser.add_argument("--shrink", type=float, default=0.45, help="tessellation shrink (0-0.5)")
-    parser.add_argument("--apex-offset", type=float, help="fix the apex offset (else searched)")
-    parser.add_argument("--truncate", type=float, default=0.0, help="truncated stars: cap size")
-    parser.add_argument("--twist", type=float, default=0.0, help="truncated stars: twist, degrees")
-    parser.add_argument("--rod-width", type=float, default=0.25, help="rod width on the LCD, mm")
     parser.add_argument("--end-mode", choices=("joined", "gapped"), default="joined")
-    parser.add_argument("--end-gap", type=float, default=0.15, help="gapped rod ends: gap, mm")
+    parser.add_argument(
+        "--end-gap",
+        type=real(0.0, 10.0, unit="mm"),
+        default=0.15,
+        help="gapped rod ends: gap, mm",
+    )
     parser.add_argument(
         "--partial-placement",
         choices=("ends", "centre"),
@@ -94,7 +125,10 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="partial perimeter: rod pieces at the segment ends or one in its middle",
     )
     parser.add_argument(
-        "--budget-fill", type=float, default=0.98, help="aimed pattern ratio as a fraction of 1/s"
+        "--budget-fill",
+        type=real(0.0, 10.0),
+        default=0.98,
+        help="aimed pattern ratio as a fraction of 1/s",
     )
     parser.add_argument(
         "--ratios",
@@ -141,7 +175,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     parser.add_argument(
         "--correct",
-        type=int,
+        type=whole(0, 1000),
         default=0,
         metavar="N",
         help="alias of --optimize --max-iterations N (the old correction loop is replaced)",
@@ -266,6 +300,7 @@ def _run(
     from pmt_lab.design.intake import TargetRequest, prepare_target
     from pmt_lab.design.pipeline import DesignParameters
     from pmt_lab.design.remedies import design_with_remedies
+    from pmt_lab.design.workload import check_target
     from pmt_lab.errors import BadInputError
     from pmt_lab.morph import Resolution, resolution_edges
 
@@ -309,6 +344,7 @@ def _run(
     )
     target, source = prepare_target(request, progress)
     name = args.target if request.builtin else Path(args.target).stem
+    check_target(target.faces)
     progress(f"target {target.name}: {len(target.faces)} faces, diagonal {target.diagonal:.1f} mm")
     ratios = _shrink_ratios(args, db, where, exists)
     progress(

@@ -8,6 +8,7 @@ import json
 import sys
 import time
 
+from pmt_lab.commands.bounds import whole
 from pmt_lab.commands.common import (
     add_db_option,
     add_json_option,
@@ -29,7 +30,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="dome, saddle, gyroid, a mesh file, or calibration-pattern (default: dome)",
     )
     parser.add_argument("--perimeter", choices=("none", "partial", "full"), default="none")
-    parser.add_argument("--seed", type=int, default=0, help="seed of the simulated bench")
+    parser.add_argument(
+        "--seed", type=whole(0, 2**32 - 1), default=0, help="seed of the simulated bench"
+    )
     add_db_option(parser)
     add_json_option(parser)
     parser.set_defaults(handler=run)

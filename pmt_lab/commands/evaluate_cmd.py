@@ -14,6 +14,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
+from pmt_lab.commands.bounds import whole
 from pmt_lab.commands.common import (
     add_db_option,
     add_json_option,
@@ -66,7 +67,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default="auto",
         help="closest-point backend (auto: libigl if installed, else numpy/scipy)",
     )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the subsamples (default 0)")
+    parser.add_argument(
+        "--seed", type=whole(0, 2**32 - 1), default=0, help="seed of the subsamples (default 0)"
+    )
     parser.add_argument(
         "--allow-mismatch",
         action="store_true",

@@ -6,6 +6,7 @@ import argparse
 import json
 from typing import Any
 
+from pmt_lab.commands.bounds import whole
 from pmt_lab.commands.common import (
     add_db_option,
     add_json_option,
@@ -34,7 +35,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     create = sub.add_parser("create", help="register samples cut from a batch")
     create.add_argument("labels", nargs="*", metavar="LABEL", help="sample labels")
     create.add_argument("--batch", required=True, help="the batch they are cut from")
-    create.add_argument("--count", type=int, help="create COUNT samples named BATCH-01, -02, …")
+    create.add_argument(
+        "--count", type=whole(1, 10_000), help="create COUNT samples named BATCH-01, -02, …"
+    )
     create.add_argument("--notes", default="")
     add_operator_option(create)
     for p, handler in ((listing, run_list), (show, run_show), (create, run_create)):

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from pmt_lab.clock import ScaledClock
+from pmt_lab.commands.bounds import real, whole
 from pmt_lab.commands.common import load_from_args
 from pmt_lab.config import DeviceSection, PrinterSection
 from pmt_lab.errors import BadInputError
@@ -34,9 +35,13 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default="pty",
         help="'pty' (default; prints the device path) or socket://127.0.0.1:PORT",
     )
-    parser.add_argument("--seed", type=int, help="noise seed (default: config sim_seed)")
     parser.add_argument(
-        "--speed", type=float, help="clock seconds per wall second (default: config sim_speed)"
+        "--seed", type=whole(0, 2**32 - 1), help="noise seed (default: config sim_seed)"
+    )
+    parser.add_argument(
+        "--speed",
+        type=real(0.0, 1e6, low_open=True),
+        help="clock seconds per wall second (default: config sim_speed)",
     )
     parser.add_argument(
         "--fault",
@@ -45,10 +50,18 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         help="inject this fault from the start (repeatable; default: config sim_faults)",
     )
     parser.add_argument(
-        "--duration", type=float, metavar="S", help="stop after S wall seconds (default: Ctrl-C)"
+        "--duration",
+        type=real(0.0, 1e7, low_open=True, unit="s"),
+        metavar="S",
+        help="stop after S wall seconds (default: Ctrl-C)",
     )
     balance = parser.add_argument_group("balance")
-    balance.add_argument("--load", type=float, metavar="G", help="static load on the pan in g")
+    balance.add_argument(
+        "--load",
+        type=real(0.0, 1e5, unit="g"),
+        metavar="G",
+        help="static load on the pan in g",
+    )
     balance.add_argument(
         "--film", action="store_true", help="a swelling parent-film coupon on the pan from t = 0"
     )

@@ -25,6 +25,7 @@ import numpy as np
 
 from pmt_lab.design.resample import DEFAULT_CELL_SIZE_MM, cell_size_for, resample_target
 from pmt_lab.design.targets import BUILTIN_TARGETS, Target, builtin_target, load_target, remesh
+from pmt_lab.design.workload import check_remesh, check_rings
 from pmt_lab.errors import BadInputError
 
 logger = logging.getLogger(__name__)
@@ -131,8 +132,11 @@ def prepare_target(
         elif request.cells is not None or request.cell_size is not None:
             diagonal = request.diagonal or (57.0 if request.source == "saddle" else 60.0)
             kwargs["rings"] = rings_for(diagonal, request.cells, request.cell_size)
+        if "rings" in kwargs:
+            check_rings(int(kwargs["rings"]))  # before building it: 10⁵ rings ran minutes
         target = builtin_target(request.source, **kwargs)
         if request.remesh is not None:
+            check_remesh(target.vertices, target.faces, request.remesh)  # 0.001 mm: 14 GB
             target = remesh(target, request.remesh)
         return target, None
     say(f"reading {request.source}")
@@ -143,6 +147,7 @@ def prepare_target(
     )
     if request.remesh is not None:
         say(f"subdividing the file's triangles to {request.remesh:g} mm (--remesh)")
+        check_remesh(target.vertices, target.faces, request.remesh)
         return remesh(target, request.remesh), None
     if request.keep_mesh:
         say("designing on the file's own triangles (--keep-mesh)")
