@@ -46,7 +46,7 @@ CASES = [
         "target triangles",
     ),
     ("rings-100000", ["design", "dome", "--rings", "100000", *DESIGN_OUT], None, 2, "--rings"),
-    ("rings-over-work", ["design", "dome", "--rings", "40", *DESIGN_OUT], None, 2, "at most 1500"),
+    ("rings-over-work", ["design", "dome", "--rings", "40", *DESIGN_OUT], None, 2, "at most 6000"),
     (
         "diagonal-negative",
         ["design", "dome", "--diagonal", "-60", *DESIGN_OUT],

@@ -16,9 +16,10 @@ import numpy as np
 
 from pmt_lab.errors import BadInputError
 
-#: Most target triangles a design accepts: ~15 hexagonal rings (the built-in targets
-#: use 2–4; the accuracy table's finest design has 96).
-MAX_TARGET_FACES = 1500
+#: Most target triangles a design accepts: 31 hexagonal rings (the built-in targets use
+#: 2–4, 96 triangles at the paper's cell size; a mesh file resampled to that cell at the
+#: size of the largest panel stays below it, so the panel check speaks first there).
+MAX_TARGET_FACES = 6000
 
 
 def hex_disk_faces(rings: int) -> int:
