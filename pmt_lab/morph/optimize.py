@@ -96,7 +96,9 @@ class OptimizeOptions:
         Rasterise, re-mesh and morph the result from flat at the end (the reported
         prediction); False reports the loop's own prediction.
     seed_sign
-        Sign of the imperfection seed (+1 toward the designed side): part of the design.
+        Sign of the imperfection seed (+1 toward the designed side), part of the design;
+        None tries +1 and, when that film is not on the designed branch, −1, and keeps
+        the seed whose film is (else the better prediction).
     linear_solver
         ``auto``, ``cholmod`` or ``superlu``.
     """
@@ -111,7 +113,7 @@ class OptimizeOptions:
     memory: int = 8
     refresh: int = 5
     verify: bool = True
-    seed_sign: float = 1.0
+    seed_sign: float | None = None
     linear_solver: str = "auto"
 
 
@@ -198,6 +200,8 @@ class OptimizeResult:
     evaluation
         The evaluation of the reported prediction's visible side (registered mesh and
         per-vertex deviation: the deviation map).
+    seed_sign
+        The imperfection seed's sign the design is predicted with.
     """
 
     design: Design
@@ -210,6 +214,7 @@ class OptimizeResult:
     stopped: str = "iterations"
     variables: int = 0
     evaluation: Any = field(default=None, repr=False)
+    seed_sign: float = 1.0
 
     def optimization_dict(self) -> dict[str, Any]:
         """The ``optimization`` block of design.json and the JSON output."""
@@ -218,6 +223,7 @@ class OptimizeResult:
             "seconds": self.seconds,
             "stopped": self.stopped,
             "variables": self.variables,
+            "seed_sign": self.seed_sign,
             "initial": self.initial.as_dict(),
             "loop_prediction": None
             if self.loop_prediction is None
@@ -552,14 +558,25 @@ def optimize(
             from pmt_lab.errors import BadInputError
 
             raise BadInputError("optimisation needs a target surface (built-in or given)")
-        say("forward model of the start design (continuation from flat)")
-        start = morph_design(
-            folder, resolution=opts.resolution, options=None, seed_sign=opts.seed_sign
-        )
+        signs = [opts.seed_sign] if opts.seed_sign is not None else [1.0, -1.0]
+        tried: list[tuple[float, MorphResult, StarSides, Prediction, Any]] = []
+        for sign in signs:
+            say(f"forward model of the start design (continuation from flat, seed {sign:+.0f})")
+            start = morph_design(folder, resolution=opts.resolution, seed_sign=sign)
+            assert start.model is not None
+            sides = StarSides(info, start.model.mesh.vertices)
+            pred, ev = predict(start, target, sides, opts.resolution)
+            tried.append((sign, start, sides, pred, ev))
+            if pred.branch == "designed" and pred.converged:
+                break
+            say(f"seed {sign:+.0f}: branch {pred.branch} ({pred.star_flips}/{pred.stars} flips)")
+    # the designed branch if a seed reaches it, else the better converged prediction
+    seed_sign, start, sides, initial, ev = min(
+        tried,
+        key=lambda t: (t[3].branch != "designed", not t[3].converged, t[3].mean_deviation_pct),
+    )
     model = start.model
     assert model is not None
-    sides = StarSides(info, model.mesh.vertices)
-    initial, ev = predict(start, target, sides, opts.resolution)
     start_evaluation = ev
     say(
         f"start: mean {initial.mean_deviation_pct:.2f} %, max {initial.max_deviation_pct:.2f} % "
@@ -735,7 +752,7 @@ def optimize(
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp) / "result"
             write_all(out_design, folder)
-            check = morph_design(folder, resolution=opts.resolution, seed_sign=opts.seed_sign)
+            check = morph_design(folder, resolution=opts.resolution, seed_sign=seed_sign)
             check_info = load_design(folder)
         check_sides = StarSides(check_info, check.flat)
         cm = check.model
@@ -763,6 +780,7 @@ def optimize(
         stopped=stopped,
         variables=p0.size,
         evaluation=evaluation,
+        seed_sign=seed_sign,
     )
 
 

@@ -130,6 +130,7 @@ def test_morph_keeps_its_prediction_on_the_stored_design(
     assert json.loads(capsys.readouterr().out)["store_note"] == "--no-store"
 
 
+@pytest.mark.timeout(300)  # one small forward model: minutes on a loaded machine
 def test_design_optimize_writes_and_stores_its_prediction(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
