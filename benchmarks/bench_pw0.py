@@ -14,8 +14,8 @@ import numpy as np
 
 from pmt_lab.drivers.printer.anycubic import PhotonLayer, read_photon, write_photon
 from pmt_lab.drivers.printer.calibration import calibration_pattern
-from pmt_lab.drivers.printer.profiles import get_profile
 from pmt_lab.drivers.printer.pw0 import decode_pw0, encode_pw0
+from pmt_lab.printers import get_profile
 
 
 def _best(fn: Callable[[], object], repeat: int = 15) -> float:

@@ -198,7 +198,7 @@ class PrinterSection(_Section):
     @field_validator("profile")
     @classmethod
     def _known_profile(cls, value: str) -> str:
-        from pmt_lab.drivers.printer.profiles import PROFILES
+        from pmt_lab.printers import PROFILES
 
         if value not in PROFILES:
             raise ValueError(f"unknown printer profile; allowed: {', '.join(sorted(PROFILES))}")

@@ -42,9 +42,9 @@ from pmt_lab.db.repository import (
     store_file,
 )
 from pmt_lab.drivers.printer.calibration import calibration_pattern
-from pmt_lab.drivers.printer.profiles import get_profile
 from pmt_lab.errors import BadInputError
 from pmt_lab.notify import database_recorder, notifier_from_settings, sample_label, watch_run
+from pmt_lab.printers import get_profile
 from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
 from pmt_lab.protocols.operator import MeasurementRequest, Request, ScriptedOperator
 from pmt_lab.protocols.pmt import PMT_PROTOCOL, PROTOCOLS, MeasureStep, PMTParameters

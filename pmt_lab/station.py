@@ -36,8 +36,8 @@ from pmt_lab.drivers.mt_sics import MettlerToledoBalance
 from pmt_lab.drivers.pm100 import ThorlabsPM100
 from pmt_lab.drivers.printer.delivery import deliver
 from pmt_lab.drivers.printer.job import build_job
-from pmt_lab.drivers.printer.profiles import PrinterProfile, get_profile
 from pmt_lab.errors import BadInputError
+from pmt_lab.printers import PrinterProfile, get_profile
 from pmt_lab.protocols.pmt_devices import JobDelivery
 from pmt_lab.records import store_evaluation
 

@@ -20,7 +20,7 @@ from pmt_lab.drivers.caliper import MitutoyoCaliper
 from pmt_lab.drivers.dc2200 import ThorlabsDC2200
 from pmt_lab.drivers.mt_sics import MettlerToledoBalance
 from pmt_lab.drivers.pm100 import ThorlabsPM100
-from pmt_lab.drivers.printer.profiles import get_profile
+from pmt_lab.printers import get_profile
 from pmt_lab.simulators.balance import BalanceSimulator
 from pmt_lab.simulators.caliper import CaliperSimulator
 from pmt_lab.simulators.faults import FaultPlan

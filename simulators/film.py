@@ -23,8 +23,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from pmt_lab.drivers.printer.profiles import PrinterProfile
 from pmt_lab.morph import MorphResult, Resolution, morph_bitmap
+from pmt_lab.printers import PrinterProfile
 from pmt_lab.simulators.coupons import CouponModel
 from pmt_lab.simulators.scanner import scan_surface, write_stl
 

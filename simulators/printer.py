@@ -27,8 +27,8 @@ from numpy.typing import NDArray
 from pmt_lab.clock import Clock
 from pmt_lab.drivers.errors import PrinterError, PrinterFileError
 from pmt_lab.drivers.printer.anycubic import read_photon
-from pmt_lab.drivers.printer.profiles import PrinterProfile
 from pmt_lab.drivers.printer.sl1 import read_sl1
+from pmt_lab.printers import PrinterProfile
 from pmt_lab.simulators.faults import Fault, FaultPlan
 from pmt_lab.simulators.server import Connection, LineDevice
 

@@ -22,9 +22,9 @@ from pmt_lab.clock import Clock
 from pmt_lab.drivers.errors import PrinterError
 from pmt_lab.drivers.printer.anycubic import PhotonLayer, stored_lit_pixels, write_photon
 from pmt_lab.drivers.printer.delivery import DeliveryReceipt, deliver, sha256_hex
-from pmt_lab.drivers.printer.profiles import PrinterProfile
 from pmt_lab.drivers.printer.sl1 import write_sl1
 from pmt_lab.errors import BadInputError
+from pmt_lab.printers import PrinterProfile
 
 logger = logging.getLogger(__name__)
 

@@ -37,8 +37,8 @@ from PIL import Image, UnidentifiedImageError
 
 from pmt_lab import __version__
 from pmt_lab.drivers.errors import PrinterFileError
-from pmt_lab.drivers.printer.profiles import PrinterProfile
 from pmt_lab.errors import BadInputError
+from pmt_lab.printers import PrinterProfile
 
 MAX_ENTRY = 256 * 1024 * 1024
 """Largest uncompressed archive member accepted, in bytes (zip-bomb guard)."""

@@ -134,7 +134,7 @@ async def _caliper(settings: Settings) -> str:
 
 
 def _printer(settings: Settings) -> str:
-    from pmt_lab.drivers.printer.profiles import get_profile, pitch_note
+    from pmt_lab.printers import get_profile, pitch_note
 
     profile = get_profile(settings.printer.profile)
     folder = settings.printer.usb_folder

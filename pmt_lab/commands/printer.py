@@ -42,7 +42,7 @@ def run_calibration(args: argparse.Namespace) -> int:
     """Write the calibration pattern files."""
     from pmt_lab.drivers.printer.calibration import calibration_pattern
     from pmt_lab.drivers.printer.job import build_job, check_exposure
-    from pmt_lab.drivers.printer.profiles import get_profile, pitch_note
+    from pmt_lab.printers import get_profile, pitch_note
 
     key = args.printer or load_from_args(args).settings.printer.profile
     profile = get_profile(key)

@@ -146,7 +146,7 @@ def _config_seed(section: DeviceSection | PrinterSection) -> int:
 async def _main(
     args: argparse.Namespace, settings: Any, options: dict[str, Any], folder: Path | None
 ) -> None:
-    from pmt_lab.drivers.printer.profiles import get_profile
+    from pmt_lab.printers import get_profile
     from pmt_lab.simulators.balance import BalanceSimulator
     from pmt_lab.simulators.faults import FaultPlan
     from pmt_lab.simulators.lamp import Dc2200Simulator, Pm100Simulator

@@ -27,7 +27,7 @@ from pmt_lab.design.geometry import boundary_loops
 from pmt_lab.design.pipeline import Design
 from pmt_lab.design.tessellation import CLASS_NAMES
 from pmt_lab.drivers.printer.job import build_job
-from pmt_lab.drivers.printer.profiles import get_profile
+from pmt_lab.printers import get_profile
 
 logger = logging.getLogger(__name__)
 

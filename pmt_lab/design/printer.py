@@ -4,7 +4,7 @@ printer.py
 
 The pixel grid a design is rasterised on: resolution, pitch and mirroring.
 
-The design module's view of a printer profile (:mod:`pmt_lab.drivers.printer.profiles`,
+The design module's view of a printer profile (:mod:`pmt_lab.printers`,
 the one place printers are described): it needs only the grid, never the job file
 format. Pitch and resolution always come from a profile, never from a constant: the
 paper's "51 µm" is the original Photon Mono, while the Photon Mono 2 it names has 35 µm
@@ -16,8 +16,8 @@ from __future__ import annotations
 
 from dataclasses import asdict, dataclass
 
-from pmt_lab.drivers.printer.profiles import DEFAULT_PROFILE, PROFILES, PrinterProfile
 from pmt_lab.errors import BadInputError
+from pmt_lab.printers import DEFAULT_PROFILE, PROFILES, PrinterProfile
 
 
 @dataclass(frozen=True)

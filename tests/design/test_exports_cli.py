@@ -15,7 +15,7 @@ from pmt_lab.cli import main
 from pmt_lab.design.exports import fold_dict, validate_fold, write_all
 from pmt_lab.design.targets import hex_disk
 from pmt_lab.drivers.printer.anycubic import read_photon
-from pmt_lab.drivers.printer.profiles import get_profile
+from pmt_lab.printers import get_profile
 from tests.design.helpers import small_design
 
 

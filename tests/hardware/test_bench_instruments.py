@@ -31,8 +31,8 @@ from pmt_lab.drivers.pm100 import ThorlabsPM100
 from pmt_lab.drivers.printer.calibration import calibration_pattern
 from pmt_lab.drivers.printer.delivery import deliver
 from pmt_lab.drivers.printer.job import build_job
-from pmt_lab.drivers.printer.profiles import get_profile
 from pmt_lab.drivers.transport import SerialTransport, VisaTransport
+from pmt_lab.printers import get_profile
 
 pytestmark = pytest.mark.hardware
 

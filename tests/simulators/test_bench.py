@@ -13,7 +13,7 @@ import pytest
 from pmt_lab.clock import VirtualClock
 from pmt_lab.config import Settings
 from pmt_lab.drivers.printer.job import ExposureFlow, build_job
-from pmt_lab.drivers.printer.profiles import get_profile
+from pmt_lab.printers import get_profile
 from pmt_lab.simulators.bench import build_bench
 from pmt_lab.simulators.physics import SwellingFilm
 

@@ -9,8 +9,8 @@ import pytest
 import trimesh
 from numpy.typing import NDArray
 
-from pmt_lab.drivers.printer.profiles import PrinterProfile
 from pmt_lab.morph import MorphResult
+from pmt_lab.printers import PrinterProfile
 from pmt_lab.simulators.coupons import CouponModel
 from pmt_lab.simulators.film import DriedFilm, film_frame, scan_film
 

@@ -11,8 +11,8 @@ import pytest
 from pmt_lab.clock import VirtualClock
 from pmt_lab.drivers.errors import PrinterError, PrinterFileError
 from pmt_lab.drivers.printer.job import ExposureFlow, build_job
-from pmt_lab.drivers.printer.profiles import PrinterProfile
 from pmt_lab.drivers.transport import NEWLINE, LineChannel, SerialTransport
+from pmt_lab.printers import PrinterProfile
 from pmt_lab.simulators.faults import Fault
 from pmt_lab.simulators.printer import PrinterConsole, PrinterSimulator
 from pmt_lab.simulators.server import serve_socket
