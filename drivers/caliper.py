@@ -17,16 +17,15 @@ from collections.abc import Awaitable, Callable
 from dataclasses import dataclass
 from typing import Any, Protocol
 
-from pmt_lab.drivers.device import AsyncDevice
 from pmt_lab.drivers.errors import (
     GARBLED,
     CaliperError,
+    DeviceError,
     TransportDisconnectedError,
-    TransportError,
     TransportTimeoutError,
-    wrap_transport_error,
 )
-from pmt_lab.drivers.transport import CR, LineChannel, Transport, WorkerTransport
+from pmt_lab.drivers.line import LineDevice
+from pmt_lab.drivers.transport import CR, Transport, WorkerTransport
 
 logger = logging.getLogger(__name__)
 
@@ -87,7 +86,7 @@ class Caliper(Protocol):
         ...
 
 
-class MitutoyoCaliper(AsyncDevice):
+class MitutoyoCaliper(LineDevice):
     """A USB-ITN (or compatible) caliper readout.
 
     Parameters
@@ -98,36 +97,27 @@ class MitutoyoCaliper(AsyncDevice):
         Device label; read timeout in s.
     """
 
+    error_type = CaliperError
+
     def __init__(self, transport: Transport, *, name: str = "caliper", timeout: float = 2.0):
-        self.channel = LineChannel(transport, CR, timeout)
-        self.name = name
+        super().__init__(transport, CR, name, timeout)
 
     async def open(self) -> None:
         """Open the transport."""
-        try:
-            await self.channel.transport.open()
-            await self.channel.transport.discard_input()
-        except TransportError as exc:
-            raise wrap_transport_error(exc, CaliperError, self.name) from exc
-
-    async def close(self) -> None:
-        """Close the transport."""
-        await self.channel.transport.close()
+        await self.open_channel()
 
     async def safe_state(self) -> None:
         """Nothing to switch off."""
 
     async def read(self) -> float:
         """Request one reading; return mm."""
-        try:
+        with self.translated():
             reply = await self.channel.query("1")
-        except TransportError as exc:
-            raise wrap_transport_error(exc, CaliperError, self.name) from exc
-        try:
+        with self.translated(self._stale):
             return parse_reading(reply)
-        except CaliperError as exc:
-            self.channel.mark_stale()
-            raise CaliperError(exc.detail, exc.code, self.name) from None
+
+    def _stale(self, _: DeviceError) -> None:
+        self.channel.mark_stale()
 
     async def measure(self, prompt: str) -> CaliperReading:
         """Read the caliper (the operator holds it on the part and presses DATA)."""

@@ -18,10 +18,10 @@ import logging
 from dataclasses import dataclass
 from typing import Literal
 
-from pmt_lab.drivers.device import AsyncDevice
-from pmt_lab.drivers.errors import LampError, TransportError
+from pmt_lab.drivers.errors import LampError
+from pmt_lab.drivers.line import LineDevice
 from pmt_lab.drivers.scpi import Identity, ScpiDevice
-from pmt_lab.drivers.transport import Transport
+from pmt_lab.drivers.transport import NEWLINE, Transport
 
 logger = logging.getLogger(__name__)
 
@@ -60,7 +60,7 @@ class LampStatus:
     head_over_temperature: bool
 
 
-class ThorlabsDC2200(AsyncDevice):
+class ThorlabsDC2200(LineDevice):
     """The DC2200 as an async driver.
 
     Parameters
@@ -75,6 +75,8 @@ class ThorlabsDC2200(AsyncDevice):
         Station limit in A on top of the controller's own (the LED's rating).
     """
 
+    error_type = LampError
+
     def __init__(
         self,
         transport: Transport,
@@ -83,18 +85,14 @@ class ThorlabsDC2200(AsyncDevice):
         timeout: float = 2.0,
         max_current: float = 1.0,
     ) -> None:
-        self.scpi = ScpiDevice(transport, LampError, name, timeout)
-        self.name = name
+        super().__init__(transport, NEWLINE, name, timeout)
+        self.scpi = ScpiDevice(self.channel, LampError, name)
         self.max_current = max_current
         self.identity: Identity | None = None
 
     async def open(self) -> None:
         """Connect, check that this is a DC2200, clear the error queue and switch off."""
-        try:
-            await self.scpi.channel.transport.open()
-            await self.scpi.channel.transport.discard_input()
-        except TransportError as exc:
-            raise self.scpi._wrap(exc) from exc
+        await self.open_channel()
         identity = await self.scpi.identify()
         if "DC2200" not in identity.model:
             raise LampError(f"{identity.model!r} is not a DC2200", "WRONG_DEVICE", self.name)
@@ -104,18 +102,6 @@ class ThorlabsDC2200(AsyncDevice):
         logger.info(
             "[%s] %s S/N %s ready, output off", self.name, identity.model, identity.serial_number
         )
-
-    async def reconnect(self) -> None:
-        """Reopen a lost connection and run :meth:`open` again."""
-        try:
-            await self.scpi.channel.transport.reconnect()
-        except TransportError as exc:
-            raise self.scpi._wrap(exc) from exc
-        await self.open()
-
-    async def close(self) -> None:
-        """Close the transport (call :meth:`safe_state` first; the context manager does)."""
-        await self.scpi.channel.transport.close()
 
     async def is_on(self) -> bool:
         """Read the output state back from the controller."""

@@ -9,6 +9,9 @@ an overloaded pan. Device codes are the device's own strings (``ES``, ``S +``, S
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+
 from pmt_lab.errors import PmtLabError
 
 TIMEOUT = "TIMEOUT"
@@ -115,3 +118,39 @@ def wrap_transport_error(
 ) -> DeviceError:
     """Return ``exc`` re-expressed as ``error_type`` with the same code (for ``raise … from``)."""
     return error_type(exc.detail, exc.code, device)
+
+
+@contextmanager
+def translated(
+    error_type: type[DeviceError],
+    device: str,
+    on_reply_error: Callable[[DeviceError], None] | None = None,
+) -> Iterator[None]:
+    """Re-raise what fails inside the block as ``error_type`` named ``device``.
+
+    A :class:`TransportError` becomes ``error_type`` with the same code (chained ``from`` the
+    transport's error). An ``error_type`` raised by a reply parser (which knows no device
+    name) is re-raised with ``device`` as its name, after ``on_reply_error`` has seen it (a
+    driver marks its channel stale there). Any other exception passes unchanged.
+
+    Parameters
+    ----------
+    error_type
+        The device's exception type.
+    device
+        The device's name as shown to the operator.
+    on_reply_error
+        Called with a parser's error before it is re-raised.
+    """
+    try:
+        yield
+    except TransportError as exc:
+        raise wrap_transport_error(exc, error_type, device) from exc
+    except DeviceError as exc:
+        if not isinstance(exc, error_type):
+            raise
+        if on_reply_error is not None:
+            on_reply_error(exc)
+        if exc.device == device:
+            raise
+        raise error_type(exc.detail, exc.code, device) from None

@@ -23,9 +23,9 @@ import math
 from collections.abc import AsyncGenerator
 
 from pmt_lab.drivers.balance import BalanceInfo, WeightReading
-from pmt_lab.drivers.device import AsyncDevice
-from pmt_lab.drivers.errors import GARBLED, BalanceError, TransportError, wrap_transport_error
-from pmt_lab.drivers.transport import CRLF, LineChannel, Transport
+from pmt_lab.drivers.errors import GARBLED, BalanceError
+from pmt_lab.drivers.line import LineDevice
+from pmt_lab.drivers.transport import CRLF, Transport
 
 logger = logging.getLogger(__name__)
 
@@ -203,7 +203,7 @@ def parse_commands(replies: list[SicsReply]) -> dict[str, int]:
     return commands
 
 
-class MettlerToledoBalance(AsyncDevice):
+class MettlerToledoBalance(LineDevice):
     """An MT-SICS balance. Async; one command in flight; masses in g, times in s.
 
     Parameters
@@ -223,6 +223,8 @@ class MettlerToledoBalance(AsyncDevice):
     ``reading = await balance.weigh()``
     """
 
+    error_type = BalanceError
+
     def __init__(
         self,
         transport: Transport,
@@ -231,8 +233,7 @@ class MettlerToledoBalance(AsyncDevice):
         timeout: float = 2.0,
         stable_timeout: float = 30.0,
     ) -> None:
-        self.name = name
-        self.channel = LineChannel(transport, CRLF, timeout)
+        super().__init__(transport, CRLF, name, timeout)
         self.timeout = timeout
         self.stable_timeout = stable_timeout
         self.commands: dict[str, int] | None = None
@@ -244,11 +245,7 @@ class MettlerToledoBalance(AsyncDevice):
 
     async def open(self) -> None:
         """Open the transport, discard stale input, discover commands (``I0``) and identify."""
-        try:
-            await self.channel.transport.open()
-            await self.channel.transport.discard_input()
-        except TransportError as exc:
-            raise wrap_transport_error(exc, BalanceError, self.name) from exc
+        await self.open_channel()
         self.commands = None
         self.commands = await self.supported_commands()
         self.info = await self.identify()
@@ -261,25 +258,10 @@ class MettlerToledoBalance(AsyncDevice):
             len(self.commands),
         )
 
-    async def close(self) -> None:
-        """Close the transport."""
-        await self.channel.transport.close()
-
-    async def reconnect(self) -> None:
-        """Reopen a lost connection and identify the balance again."""
-        try:
-            await self.channel.transport.reconnect()
-        except TransportError as exc:
-            raise wrap_transport_error(exc, BalanceError, self.name) from exc
-        await self.open()
-
     async def safe_state(self) -> None:
         """Leave the balance idle: stop streaming, drop pending input. Never raises for a
         lost balance — there is nothing hazardous to switch off."""
-        try:
-            await self.channel.transport.discard_input()
-        except TransportError:
-            logger.warning("[%s] safe state: balance not reachable", self.name)
+        await self.drop_input("balance")
 
     # ---------------------------------------------------------------- exchanges
 
@@ -288,16 +270,8 @@ class MettlerToledoBalance(AsyncDevice):
             raise BalanceError(f"the balance does not list {command!r} in I0", "UNSUPPORTED")
 
     async def _receive(self, timeout: float) -> SicsReply:
-        try:
-            line = await self.channel.receive(timeout)
-        except TransportError as exc:
-            raise wrap_transport_error(exc, BalanceError, self.name) from exc
-        try:
-            return parse_reply(line)
-        except BalanceError as exc:
-            if exc.code == GARBLED:
-                self.channel.mark_stale()
-            raise BalanceError(exc.detail, exc.code, self.name) from None
+        with self.translated(self.stale_if_garbled):
+            return parse_reply(await self.channel.receive(timeout))
 
     async def exchange(self, command: str, timeout: float | None = None) -> list[SicsReply]:
         """Send ``command`` and return its reply lines (several when the status is ``B``)."""
@@ -306,10 +280,8 @@ class MettlerToledoBalance(AsyncDevice):
         async with self.channel.lock:
             if self._interrupted:
                 await self._cancel_pending()
-            try:
+            with self.translated():
                 await self.channel.send(command)
-            except TransportError as exc:
-                raise wrap_transport_error(exc, BalanceError, self.name) from exc
             try:
                 replies = [await self._receive(wait)]
                 while replies[-1].status == "B":
@@ -350,20 +322,16 @@ class MettlerToledoBalance(AsyncDevice):
         replies = await self.exchange(command, timeout)
         if len(replies) != 1:
             raise BalanceError(f"{command}: expected one reply line", GARBLED, self.name)
-        try:
+        with self.translated():
             return check_status(replies[0], ident)
-        except BalanceError as exc:
-            raise BalanceError(exc.detail, exc.code, self.name) from None
 
     # ---------------------------------------------------------------- identity
 
     async def supported_commands(self) -> dict[str, int]:
         """Return command → level from ``I0`` (the authoritative list)."""
         replies = await self.exchange("I0")
-        try:
+        with self.translated():
             return parse_commands(replies)
-        except BalanceError as exc:
-            raise BalanceError(exc.detail, exc.code, self.name) from None
 
     async def _text(self, command: str) -> str:
         reply = await self._single(command, command)
@@ -427,10 +395,8 @@ class MettlerToledoBalance(AsyncDevice):
         return self._weight(reply)
 
     def _weight(self, reply: SicsReply) -> WeightReading:
-        try:
+        with self.translated():
             return parse_weight(reply)
-        except BalanceError as exc:
-            raise BalanceError(exc.detail, exc.code, self.name) from None
 
     async def zero(self, immediately: bool = False) -> None:
         """Set zero (``Z``, waits for stability; ``ZI`` zeroes the current value at once)."""
@@ -469,7 +435,7 @@ class MettlerToledoBalance(AsyncDevice):
         then ``@`` ends the stream. The channel stays locked while streaming."""
         self._require("SIR")
         async with self.channel.lock:
-            try:
+            with self.translated():
                 await self.channel.send("SIR")
                 try:
                     while True:
@@ -483,5 +449,3 @@ class MettlerToledoBalance(AsyncDevice):
                     else:
                         self.channel.mark_stale()
                         raise BalanceError("streaming did not stop after @", GARBLED, self.name)
-            except TransportError as exc:
-                raise wrap_transport_error(exc, BalanceError, self.name) from exc

@@ -14,10 +14,10 @@ import logging
 import math
 from dataclasses import dataclass
 
-from pmt_lab.drivers.device import AsyncDevice
-from pmt_lab.drivers.errors import GARBLED, RadiometerError, TransportError
+from pmt_lab.drivers.errors import GARBLED, RadiometerError
+from pmt_lab.drivers.line import LineDevice
 from pmt_lab.drivers.scpi import Identity, ScpiDevice
-from pmt_lab.drivers.transport import Transport
+from pmt_lab.drivers.transport import NEWLINE, Transport
 from pmt_lab.errors import BadInputError
 
 logger = logging.getLogger(__name__)
@@ -70,7 +70,7 @@ class IrradianceReading:
     wavelength: float
 
 
-class ThorlabsPM100(AsyncDevice):
+class ThorlabsPM100(LineDevice):
     """A PM100-family meter as an async driver.
 
     Parameters
@@ -85,6 +85,8 @@ class ThorlabsPM100(AsyncDevice):
         Device label; read timeout in s.
     """
 
+    error_type = RadiometerError
+
     def __init__(
         self,
         transport: Transport,
@@ -97,8 +99,8 @@ class ThorlabsPM100(AsyncDevice):
         _check_range("sensor_area", sensor_area, "cm²", 0.0, MAX_SENSOR_AREA, low_open=True)
         _check_range("wavelength", wavelength, "nm", *WAVELENGTH_RANGE)
         _check_range("timeout", timeout, "s", 0.0, 600.0, low_open=True)
-        self.scpi = ScpiDevice(transport, RadiometerError, name, timeout)
-        self.name = name
+        super().__init__(transport, NEWLINE, name, timeout)
+        self.scpi = ScpiDevice(self.channel, RadiometerError, name)
         self.sensor_area = sensor_area
         self.wavelength = wavelength
         self.identity: Identity | None = None
@@ -106,11 +108,7 @@ class ThorlabsPM100(AsyncDevice):
 
     async def open(self) -> None:
         """Connect, check the model, set wavelength, unit W and auto range (read back)."""
-        try:
-            await self.scpi.channel.transport.open()
-            await self.scpi.channel.transport.discard_input()
-        except TransportError as exc:
-            raise self.scpi._wrap(exc) from exc
+        await self.open_channel()
         identity = await self.scpi.identify()
         if not identity.model.startswith(MODELS):
             raise RadiometerError(
@@ -138,24 +136,9 @@ class ThorlabsPM100(AsyncDevice):
             self.wavelength,
         )
 
-    async def reconnect(self) -> None:
-        """Reopen a lost connection and run :meth:`open` again."""
-        try:
-            await self.scpi.channel.transport.reconnect()
-        except TransportError as exc:
-            raise self.scpi._wrap(exc) from exc
-        await self.open()
-
-    async def close(self) -> None:
-        """Close the transport."""
-        await self.scpi.channel.transport.close()
-
     async def safe_state(self) -> None:
         """A meter has nothing to switch off; drop pending input."""
-        try:
-            await self.scpi.channel.transport.discard_input()
-        except TransportError:
-            logger.warning("[%s] safe state: meter not reachable", self.name)
+        await self.drop_input("meter")
 
     async def power(self) -> float:
         """Measured power in W (``MEAS:POW?``); negative noise below zero is kept."""

@@ -21,10 +21,10 @@ import time
 from collections.abc import AsyncGenerator
 
 from pmt_lab.drivers.balance import BalanceInfo, WeightReading
-from pmt_lab.drivers.device import AsyncDevice
-from pmt_lab.drivers.errors import GARBLED, BalanceError, TransportError, wrap_transport_error
+from pmt_lab.drivers.errors import GARBLED, BalanceError
+from pmt_lab.drivers.line import LineDevice
 from pmt_lab.drivers.mt_sics import UNITS_TO_GRAM
-from pmt_lab.drivers.transport import CRLF, LineChannel, Transport
+from pmt_lab.drivers.transport import CRLF, Transport
 
 logger = logging.getLogger(__name__)
 
@@ -73,7 +73,7 @@ def parse_sbi_reading(line: str) -> WeightReading:
     return WeightReading(value * UNITS_TO_GRAM[unit], True, unit, line)
 
 
-class SartoriusBalance(AsyncDevice):
+class SartoriusBalance(LineDevice):
     """A Sartorius SBI balance. Masses in g, times in s.
 
     Parameters
@@ -86,6 +86,8 @@ class SartoriusBalance(AsyncDevice):
         Seconds between polls.
     """
 
+    error_type = BalanceError
+
     def __init__(
         self,
         transport: Transport,
@@ -95,57 +97,37 @@ class SartoriusBalance(AsyncDevice):
         stable_timeout: float = 30.0,
         poll_interval: float = 0.2,
     ) -> None:
-        self.name = name
-        self.channel = LineChannel(transport, CRLF, timeout)
+        super().__init__(transport, CRLF, name, timeout)
         self.stable_timeout = stable_timeout
         self.poll_interval = poll_interval
         self.info: BalanceInfo | None = None
 
     async def _query(self, token: str) -> str:
-        try:
+        with self.translated():
             return await self.channel.query(ESC + token)
-        except TransportError as exc:
-            raise wrap_transport_error(exc, BalanceError, self.name) from exc
 
     async def _command(self, token: str) -> None:
-        try:
+        with self.translated():
             await self.channel.write(ESC + token)
-        except TransportError as exc:
-            raise wrap_transport_error(exc, BalanceError, self.name) from exc
 
     async def open(self) -> None:
         """Open the transport and read model, serial number and software version."""
-        try:
-            await self.channel.transport.open()
-            await self.channel.transport.discard_input()
-        except TransportError as exc:
-            raise wrap_transport_error(exc, BalanceError, self.name) from exc
+        await self.open_channel()
         model = (await self._query("x1_")).strip()
         serial_number = (await self._query("x2_")).strip()
         firmware = (await self._query("x3_")).strip()
         self.info = BalanceInfo(model, 0.0, serial_number, firmware, {})
         logger.warning("[%s] Sartorius SBI driver is not verified on hardware", self.name)
 
-    async def close(self) -> None:
-        """Close the transport."""
-        await self.channel.transport.close()
-
     async def safe_state(self) -> None:
         """Nothing to switch off; drop pending input."""
-        try:
-            await self.channel.transport.discard_input()
-        except TransportError:
-            logger.warning("[%s] safe state: balance not reachable", self.name)
+        await self.drop_input("balance")
 
     async def weigh_immediately(self) -> WeightReading:
         """One ``ESC P`` reading, stable or not."""
         line = await self._query("P")
-        try:
+        with self.translated(self.stale_if_garbled):
             return parse_sbi_reading(line)
-        except BalanceError as exc:
-            if exc.code == GARBLED:
-                self.channel.mark_stale()
-            raise BalanceError(exc.detail, exc.code, self.name) from None
 
     async def weigh(self, timeout: float | None = None) -> WeightReading:
         """Poll until a stable reading (unit shown) or ``SBI UNSTABLE`` after the timeout."""

@@ -13,15 +13,10 @@ import asyncio
 import logging
 import math
 import re
+from contextlib import AbstractContextManager
 from dataclasses import dataclass
 
-from pmt_lab.drivers.errors import (
-    GARBLED,
-    DeviceError,
-    TransportError,
-    TransportTimeoutError,
-    wrap_transport_error,
-)
+from pmt_lab.drivers.errors import GARBLED, DeviceError, TransportTimeoutError, translated
 from pmt_lab.drivers.transport import NEWLINE, LineChannel, Transport
 
 logger = logging.getLogger(__name__)
@@ -88,7 +83,8 @@ class ScpiDevice:
     ----------
     transport
         Byte channel (USBTMC through :class:`~pmt_lab.drivers.transport.VisaTransport`, or a
-        serial/socket transport for SCPI over a line).
+        serial/socket transport for SCPI over a line), or the owning driver's newline-framed
+        :class:`~pmt_lab.drivers.transport.LineChannel`.
     error_type
         The device's exception type.
     name
@@ -99,40 +95,43 @@ class ScpiDevice:
 
     def __init__(
         self,
-        transport: Transport,
+        transport: Transport | LineChannel,
         error_type: type[DeviceError],
         name: str,
         timeout: float = 2.0,
     ) -> None:
-        self.channel = LineChannel(transport, NEWLINE, timeout)
+        if isinstance(transport, LineChannel):
+            self.channel = transport
+        else:
+            self.channel = LineChannel(transport, NEWLINE, timeout)
         self.error_type = error_type
         self.name = name
         # One operation (a set command and its error check, or a query) at a time.
         self._operation = asyncio.Lock()
         self._resync = False
 
-    def _desync(self) -> None:
+    def _desync(self, _: DeviceError | None = None) -> None:
         """A reply timed out or was garbled: a late or partial reply may still arrive."""
         self.channel.mark_stale()
         self._resync = True
+
+    def translated(self, *, garbled: bool = False) -> AbstractContextManager[None]:
+        """A block whose errors are raised as :attr:`error_type` named :attr:`name`; with
+        ``garbled``, a reply parser's error also desynchronises (see :meth:`_desync`)."""
+        return translated(self.error_type, self.name, self._desync if garbled else None)
 
     async def _ensure_synced(self) -> None:
         """After a lost reply, query ``*IDN?`` and skip lines until its 4-field answer, so a
         late reply to an earlier query is never taken for the next one's."""
         if not self._resync:
             return
-        try:
+        with self.translated():
             await self.channel.send("*IDN?")
             for _ in range(8):
                 if (await self.channel.receive()).count(",") == 3:
                     self._resync = False
                     return
-        except TransportError as exc:
-            raise self._wrap(exc) from exc
         raise self.error_type("cannot resynchronise with the instrument", GARBLED, self.name)
-
-    def _wrap(self, exc: TransportError) -> DeviceError:
-        return wrap_transport_error(exc, self.error_type, self.name)
 
     async def query(self, command: str) -> str:
         """Send a query and return its reply line."""
@@ -141,40 +140,31 @@ class ScpiDevice:
 
     async def _query(self, command: str) -> str:
         await self._ensure_synced()
-        try:
-            return await self.channel.query(command)
-        except TransportTimeoutError as exc:
-            self._desync()
-            raise self._wrap(exc) from exc
-        except TransportError as exc:
-            raise self._wrap(exc) from exc
+        with self.translated():
+            try:
+                return await self.channel.query(command)
+            except TransportTimeoutError:
+                self._desync()
+                raise
 
     async def query_float(self, command: str) -> float:
         """Query a number."""
         reply = await self.query(command)
-        try:
+        with self.translated(garbled=True):
             return parse_float(reply, self.error_type)
-        except DeviceError as exc:
-            self._desync()
-            raise self.error_type(exc.detail, exc.code, self.name) from None
 
     async def query_bool(self, command: str) -> bool:
         """Query a boolean."""
         reply = await self.query(command)
-        try:
+        with self.translated(garbled=True):
             return parse_bool(reply, self.error_type)
-        except DeviceError as exc:
-            self._desync()
-            raise self.error_type(exc.detail, exc.code, self.name) from None
 
     async def write(self, command: str) -> None:
         """Send a set command and raise the first error it left in the queue."""
         async with self._operation:
             await self._ensure_synced()
-            try:
+            with self.translated():
                 await self.channel.write(command)
-            except TransportError as exc:
-                raise self._wrap(exc) from exc
             await self._check_errors(command)
 
     async def errors(self) -> list[tuple[int, str]]:
@@ -186,11 +176,8 @@ class ScpiDevice:
         found = []
         for _ in range(MAX_ERRORS):
             reply = await self._query("SYST:ERR?")
-            try:
+            with self.translated(garbled=True):
                 code, message = parse_error(reply, self.error_type)
-            except DeviceError as exc:
-                self._desync()
-                raise self.error_type(exc.detail, exc.code, self.name) from None
             if code == 0:
                 break
             found.append((code, message))
@@ -211,8 +198,5 @@ class ScpiDevice:
     async def identify(self) -> Identity:
         """``*IDN?``."""
         reply = await self.query("*IDN?")
-        try:
+        with self.translated(garbled=True):
             return parse_identity(reply, self.error_type)
-        except DeviceError as exc:
-            self._desync()
-            raise self.error_type(exc.detail, exc.code, self.name) from None
