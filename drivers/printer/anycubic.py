@@ -28,9 +28,9 @@ from PIL import Image
 
 from pmt_lab import __version__
 from pmt_lab.drivers.errors import PrinterFileError
-from pmt_lab.drivers.printer.profiles import PrinterProfile
 from pmt_lab.drivers.printer.pw0 import decode_pw0, encode_pw0, pw0_runs
 from pmt_lab.errors import BadInputError
+from pmt_lab.printers import PrinterProfile
 
 logger = logging.getLogger(__name__)
 
@@ -49,6 +49,53 @@ MAX_LAYERS = 100_000
 MAX_RESOLUTION = 16384
 MAX_PIXELS = 2**27
 """Largest layer accepted, in pixels (a 16K panel, 15120 × 6230, is 94 M)."""
+
+# Table layouts, shared by the writer and the reader (all little-endian).
+TABLE_PREFIX = struct.Struct("<12sI")
+"""A named table's prefix: NUL-padded name, TableLength."""
+FILEMARK = struct.Struct("<12sII")
+"""``ANYCUBIC`` mark, version, NumberOfTables; the table addresses (u32 each, in
+:func:`table_order`) follow."""
+HEADER = struct.Struct("<10f3I2f4s4I")
+"""HEADER payload common to every version: pixel size (µm), layer height, exposure, wait
+before cure, bottom exposure, bottom layers, lift height, lift speed, retract speed, volume
+(f32); anti-aliasing, resolution x, y (u32); weight, price (f32); currency; per-layer flag,
+print time, transition layer count and type (u32)."""
+HEADER_516 = struct.Struct("<I")
+"""HEADER addition from v516: the (non-TSMC) mode."""
+HEADER_517 = struct.Struct("<HHI")
+"""HEADER addition from v517: grey, blur level, resin type."""
+PREVIEW = struct.Struct("<I4sI")
+"""PREVIEW payload head: width, ``x`` separator, height; RGB565 pixels follow."""
+COLOR_TABLE = struct.Struct("<II")
+"""Layer colour table head: use-full-greyscale flag, grey count; greys and a u32 follow."""
+LAYER_COUNT = struct.Struct("<I")
+"""LAYERDEF payload head: the layer count; one :data:`LAYER_RECORD` per layer follows."""
+LAYER_RECORD = struct.Struct("<II4fII")
+"""One LAYERDEF record: data address, data length, lift height, lift speed, exposure time,
+layer height, non-zero pixel count, reserved."""
+EXTRA = struct.Struct("<I6fI6f")
+"""EXTRA payload: bottom then normal lift settings (count 2, two lift heights and speeds,
+retract speeds)."""
+MACHINE = struct.Struct("<96s16sII3fII")
+"""MACHINE payload: machine name, layer image format, max anti-aliasing, property fields,
+display width, height, machine Z (mm), max file version, background colour."""
+SOFTWARE = struct.Struct("<32sI128s")
+"""SOFTWARE table (no name prefix): software name, TableLength (164), version, OS and OpenGL
+strings."""
+MODEL = struct.Struct("<6fIf")
+"""MODEL payload: bounding box min x, y, z and max x, y, z (mm), supports flag, scale."""
+
+
+def table_order(version: int) -> tuple[str, ...]:
+    """The tables in the order their addresses stand in the FileMark of ``version``."""
+    names = ["header", "software", "preview", "colortable", "layerdef", "extra"]
+    if version >= 516:
+        names.append("machine")
+    names.append("layerimage")
+    if version >= 517:
+        names.append("model")
+    return tuple(names)
 
 
 @dataclass(frozen=True)
@@ -246,6 +293,123 @@ def _check_job(
         limits.check(profile.key, len(layers) - 1, layers[-1].exposure_time, bottom=False)
 
 
+def _table(name: str, length: int) -> bytes:
+    return TABLE_PREFIX.pack(name.encode("ascii"), length)
+
+
+def _header_table(
+    profile: PrinterProfile,
+    layers: Sequence[PhotonLayer],
+    version: int,
+    retract_speed: float,
+    wait_before_cure: float,
+    bottom_layers: int,
+) -> bytes:
+    first = layers[0]
+    normal = layers[min(bottom_layers, len(layers) - 1)]  # first normal layer (or the last)
+    header = HEADER.pack(
+        profile.pixel_size_um,
+        normal.layer_height,
+        normal.exposure_time,
+        wait_before_cure,
+        first.exposure_time,
+        float(bottom_layers),
+        normal.lift_height,  # the HEADER's lift is the normal layers' (bottom: EXTRA)
+        normal.lift_speed,
+        retract_speed,
+        0.0,  # volume in ml
+        1,  # anti-aliasing
+        profile.resolution_x,
+        profile.resolution_y,
+        0.0,  # weight in g
+        0.0,  # price
+        b"$\0\0\0",
+        # Per-layer settings only when layers really differ: UVtools never sets the flag
+        # for Anycubic files by default (prints stopping after the first layer).
+        int(needs_per_layer_settings(layers, bottom_layers)),
+        int(round(sum(layer.exposure_time + wait_before_cure for layer in layers))),
+        0,  # transition layer count
+        0,  # transition layer type
+    )
+    if version >= 516:
+        header += HEADER_516.pack(0)  # basic (not TSMC) mode
+    if version >= 517:
+        header += HEADER_517.pack(0, 0, 0)  # grey, blur level, resin type
+    return _table("HEADER", len(header)) + header
+
+
+def _preview_table(image: NDArray[np.uint8]) -> bytes:
+    pixels = preview_rgb565(image)
+    w, h = PREVIEW_SIZE
+    return _table("PREVIEW", 28 + len(pixels)) + PREVIEW.pack(w, b"x\0\0\0", h) + pixels
+
+
+def _color_table() -> bytes:
+    return COLOR_TABLE.pack(0, 16) + b"\xff" * 16 + struct.pack("<I", 0)
+
+
+def _extra_table(layers: Sequence[PhotonLayer], retract_speed: float, bottom_layers: int) -> bytes:
+    first = layers[0]
+    normal = layers[min(bottom_layers, len(layers) - 1)]
+    return _table("EXTRA", 24) + EXTRA.pack(
+        2,
+        *(first.lift_height, first.lift_speed, retract_speed, 0.0, first.lift_speed),
+        retract_speed,
+        2,
+        *(normal.lift_height, normal.lift_speed, retract_speed, 0.0),
+        normal.lift_speed,
+        retract_speed,
+    )
+
+
+def _machine_table(profile: PrinterProfile, version: int) -> bytes:
+    return _table("MACHINE", 156) + MACHINE.pack(
+        _name(profile.machine_name, 96),
+        _name("pw0Img", 16),
+        16,
+        7 if version >= 517 else 1,
+        profile.display_width,
+        profile.display_height,
+        profile.machine_z,
+        MAX_FILE_VERSION.get(profile.file_format, version),
+        MACHINE_BACKGROUND,
+    )
+
+
+def _software_table() -> bytes:
+    system = f"{platform.system().lower()}-{platform.machine()}"
+    strings = _name(__version__, 32) + _name(system, 64) + _name("3.3-CoreProfile", 32)
+    return SOFTWARE.pack(_name("pmt-lab", 32), 164, strings)
+
+
+def _model_table(layers: Sequence[PhotonLayer], profile: PrinterProfile) -> bytes:
+    min_x, min_y, max_x, max_y = _bounding_box_mm(layers, profile)
+    height = sum(layer.layer_height for layer in layers)
+    return _table("MODEL", 48) + MODEL.pack(min_x, min_y, 0.0, max_x, max_y, height, 0, 0.0)
+
+
+def _layerdef_table(
+    layers: Sequence[PhotonLayer], encoded: Sequence[bytes], image_address: int
+) -> bytes:
+    """LAYERDEF for layer images stored one after the other from ``image_address``."""
+    records = bytearray()
+    address = image_address
+    for layer, rle in zip(layers, encoded, strict=True):
+        records += LAYER_RECORD.pack(
+            address,
+            len(rle),
+            layer.lift_height,
+            layer.lift_speed,
+            layer.exposure_time,
+            layer.layer_height,
+            stored_lit_pixels(layer.image),
+            0,
+        )
+        address += len(rle)
+    length = LAYER_COUNT.size + LAYER_RECORD.size * len(layers)
+    return _table("LAYERDEF", length) + LAYER_COUNT.pack(len(layers)) + bytes(records)
+
+
 def write_photon(
     profile: PrinterProfile,
     layers: Sequence[PhotonLayer],
@@ -277,128 +441,43 @@ def write_photon(
     ------
     BadInputError
         An argument the printer would not accept (wrong image size or type, an exposure
-        outside the profile's :class:`~pmt_lab.drivers.printer.profiles.ExposureLimits`,
+        outside the profile's :class:`~pmt_lab.printers.ExposureLimits`,
         an unknown version, …); the message names the field, the value and the range.
     """
     version = profile.file_version if version is None else version
     _check_job(profile, layers, version, retract_speed, wait_before_cure, bottom_layers)
-    first = layers[0]
-    normal = layers[min(bottom_layers, len(layers) - 1)]  # first normal layer (or the last)
     encoded = [encode_pw0(layer.image) for layer in layers]
-    lit = [stored_lit_pixels(layer.image) for layer in layers]
-    print_time = int(round(sum(layer.exposure_time + wait_before_cure for layer in layers)))
-    per_layer = needs_per_layer_settings(layers, bottom_layers)
-
-    mark_size = {515: 48, 516: 52, 517: 56}[version]
-    out = bytearray(mark_size)
-    header_address = len(out)
-    header = struct.pack(
-        "<10f3I2f4s4I",
-        profile.pixel_size_um,
-        normal.layer_height,
-        normal.exposure_time,
-        wait_before_cure,
-        first.exposure_time,
-        float(bottom_layers),
-        normal.lift_height,  # the HEADER's lift is the normal layers' (bottom: EXTRA)
-        normal.lift_speed,
-        retract_speed,
-        0.0,  # volume in ml
-        1,  # anti-aliasing
-        profile.resolution_x,
-        profile.resolution_y,
-        0.0,  # weight in g
-        0.0,  # price
-        b"$\0\0\0",
-        # Per-layer settings only when layers really differ: UVtools never sets the flag
-        # for Anycubic files by default (prints stopping after the first layer).
-        int(per_layer),
-        print_time,
-        0,  # transition layer count
-        0,  # transition layer type
-    )
+    order = table_order(version)
+    # Tables in UVtools' write order (LAYERDEF is sized now and filled in last, once the
+    # image addresses are known). v515 has no EXTRA table: UVtools points it at the images.
+    tables: dict[str, bytes] = {
+        "header": _header_table(
+            profile, layers, version, retract_speed, wait_before_cure, bottom_layers
+        ),
+        "preview": _preview_table(layers[0].image),
+        "colortable": _color_table(),
+        "layerdef": _layerdef_table(layers, encoded, 0),
+    }
     if version >= 516:
-        header += struct.pack("<I", 0)  # basic (not TSMC) mode
+        tables["extra"] = _extra_table(layers, retract_speed, bottom_layers)
+        tables["machine"] = _machine_table(profile, version)
     if version >= 517:
-        header += struct.pack("<HHI", 0, 0, 0)  # grey, blur level, resin type
-    out += _name("HEADER") + struct.pack("<I", len(header)) + header
-
-    preview_address = len(out)
-    pixels = preview_rgb565(first.image)
-    w, h = PREVIEW_SIZE
-    out += _name("PREVIEW") + struct.pack("<I", 28 + len(pixels))
-    out += struct.pack("<I4sI", w, b"x\0\0\0", h) + pixels
-
-    color_address = len(out)
-    out += struct.pack("<II", 0, 16) + b"\xff" * 16 + struct.pack("<I", 0)
-
-    layerdef_address = len(out)
-    layerdef_length = 4 + 32 * len(layers)
-    out += bytes(16 + layerdef_length)  # filled in once the data addresses are known
-    image_address = len(out)
-    extra_address = machine_address = software_address = model_address = 0
+        tables["software"] = _software_table()
+        tables["model"] = _model_table(layers, profile)
+    out = bytearray(FILEMARK.size + 4 * len(order))
+    addresses = dict.fromkeys(order, 0)
+    for name, table in tables.items():
+        addresses[name] = len(out)
+        out += table
+    addresses["layerimage"] = len(out)
     if version == 515:
-        extra_address = image_address  # UVtools writes it so; there is no EXTRA table
-    if version >= 516:
-        extra_address = len(out)
-        lift = (first.lift_height, first.lift_speed, retract_speed, 0.0, first.lift_speed)
-        normal_lift = (normal.lift_height, normal.lift_speed, retract_speed, 0.0)
-        out += _name("EXTRA") + struct.pack("<I", 24)
-        out += struct.pack("<I6f", 2, *lift, retract_speed)
-        out += struct.pack("<I6f", 2, *normal_lift, normal.lift_speed, retract_speed)
-        machine_address = len(out)
-        out += _name("MACHINE") + struct.pack("<I", 156)
-        out += _name(profile.machine_name, 96) + _name("pw0Img", 16)
-        out += struct.pack(
-            "<II3fII",
-            16,
-            7 if version >= 517 else 1,
-            profile.display_width,
-            profile.display_height,
-            profile.machine_z,
-            MAX_FILE_VERSION.get(profile.file_format, version),
-            MACHINE_BACKGROUND,
-        )
-    if version >= 517:
-        software_address = len(out)
-        out += _name("pmt-lab", 32) + struct.pack("<I", 164) + _name(__version__, 32)
-        out += _name(f"{platform.system().lower()}-{platform.machine()}", 64)
-        out += _name("3.3-CoreProfile", 32)
-        model_address = len(out)
-        min_x, min_y, max_x, max_y = _bounding_box_mm(layers, profile)
-        height = sum(layer.layer_height for layer in layers)
-        out += _name("MODEL") + struct.pack("<I", 48)
-        out += struct.pack("<6fIf", min_x, min_y, 0.0, max_x, max_y, height, 0, 0.0)
-    image_address = len(out)
-
-    records = bytearray()
-    for layer, rle, count in zip(layers, encoded, lit, strict=True):
-        records += struct.pack(
-            "<II4fII",
-            len(out),
-            len(rle),
-            layer.lift_height,
-            layer.lift_speed,
-            layer.exposure_time,
-            layer.layer_height,
-            count,
-            0,
-        )
+        addresses["extra"] = len(out)
+    layerdef = _layerdef_table(layers, encoded, len(out))
+    out[addresses["layerdef"] : addresses["layerdef"] + len(layerdef)] = layerdef
+    for rle in encoded:
         out += rle
-    layerdef = _name("LAYERDEF") + struct.pack("<II", layerdef_length, len(layers)) + records
-    out[layerdef_address : layerdef_address + len(layerdef)] = layerdef
-
-    addresses = [header_address, software_address, preview_address, color_address]
-    addresses += [layerdef_address, extra_address]
-    if version >= 516:
-        addresses.append(machine_address)
-    addresses.append(image_address)
-    if version >= 517:
-        addresses.append(model_address)
-    mark = _name("ANYCUBIC") + struct.pack(
-        f"<II{len(addresses)}I", version, TABLES[version], *addresses
-    )
-    out[:mark_size] = mark
+    out[: FILEMARK.size] = FILEMARK.pack(MARK, version, TABLES[version])
+    struct.pack_into(f"<{len(order)}I", out, FILEMARK.size, *(addresses[n] for n in order))
     return bytes(out)
 
 
@@ -409,19 +488,19 @@ class _Reader:
     def __init__(self, data: bytes) -> None:
         self.data = data
 
-    def unpack(self, fmt: str, offset: int, part: str) -> tuple[object, ...]:
-        size = struct.calcsize(fmt)
-        if offset < 0 or offset + size > len(self.data):
+    def unpack(self, layout: struct.Struct | str, offset: int, part: str) -> tuple[object, ...]:
+        layout = struct.Struct(layout) if isinstance(layout, str) else layout
+        if offset < 0 or offset + layout.size > len(self.data):
             raise PrinterFileError(
                 f"{part} at offset {offset} runs past the end of the file ({len(self.data)} bytes)",
                 part,
             )
-        return struct.unpack_from(fmt, self.data, offset)
+        return layout.unpack_from(self.data, offset)
 
     def name(self, offset: int, part: str, size: int = 12) -> str:
         (raw,) = self.unpack(f"{size}s", offset, part)
         assert isinstance(raw, bytes)
-        return raw.split(b"\0", 1)[0].decode("utf-8", errors="replace")
+        return _text(raw)
 
     def table(self, offset: int, name: str) -> int:
         found = self.name(offset, name)
@@ -430,6 +509,11 @@ class _Reader:
         (length,) = self.unpack("<I", offset + 12, name)
         assert isinstance(length, int)
         return length
+
+
+def _text(raw: object) -> str:
+    assert isinstance(raw, bytes)
+    return raw.split(b"\0", 1)[0].decode("utf-8", errors="replace")
 
 
 def _finite(values: Sequence[object], part: str) -> list[float]:
@@ -469,11 +553,28 @@ def read_photon(data: bytes, *, validate_layers: bool = True) -> PhotonFile:
         raise PrinterFileError(f"malformed file: {exc}", "FILE") from None
 
 
-def _read(data: bytes, validate_layers: bool) -> PhotonFile:
-    r = _Reader(data)
+@dataclass(frozen=True)
+class _Header:
+    floats: list[float]
+    resolution_x: int
+    resolution_y: int
+    per_layer: bool
+    print_time: int
+
+
+@dataclass(frozen=True)
+class _Machine:
+    name: str = ""
+    display_width: float = 0.0
+    display_height: float = 0.0
+    machine_z: float = 0.0
+
+
+def _read_filemark(r: _Reader) -> tuple[int, dict[str, int]]:
+    data = r.data
     if len(data) < 48 or not data.startswith(MARK) or data[8:12] != b"\0\0\0\0":
         raise PrinterFileError("not an Anycubic file (no ANYCUBIC mark)", "FILEMARK")
-    version, tables = r.unpack("<II", 12, "FILEMARK")
+    _mark, version, tables = r.unpack(FILEMARK, 0, "FILEMARK")
     assert isinstance(version, int) and isinstance(tables, int)
     if version not in VERSIONS:
         raise PrinterFileError(f"file version {version} not supported (use {VERSIONS})", "FILEMARK")
@@ -481,96 +582,101 @@ def _read(data: bytes, validate_layers: bool) -> PhotonFile:
         raise PrinterFileError(
             f"version {version} needs {TABLES[version]} tables, file says {tables}", "FILEMARK"
         )
-    names = ["header", "software", "preview", "colortable", "layerdef", "extra"]
-    if version >= 516:
-        names.append("machine")
-    names.append("layerimage")
-    if version >= 517:
-        names.append("model")
-    raw = r.unpack(f"<{len(names)}I", 20, "FILEMARK")
+    names = table_order(version)
+    raw = r.unpack(f"<{len(names)}I", FILEMARK.size, "FILEMARK")
     addresses = {n: int(a) for n, a in zip(names, raw, strict=True)}  # type: ignore[call-overload]
     for n, a in addresses.items():
         if a >= len(data) and not (n == "extra" and version == 515):
             raise PrinterFileError(f"{n} address {a} is beyond the file end", "FILEMARK")
+    return version, addresses
 
-    length = r.table(addresses["header"], "HEADER")
+
+def _read_header(r: _Reader, address: int, version: int) -> _Header:
+    length = r.table(address, "HEADER")
     if length != HEADER_LENGTH[version]:
         raise PrinterFileError(
             f"HEADER length {length}, expected {HEADER_LENGTH[version]}", "HEADER"
         )
-    values = r.unpack("<10f3I2f4s4I", addresses["header"] + 16, "HEADER")
+    values = r.unpack(HEADER, address + TABLE_PREFIX.size, "HEADER")
     floats = _finite(values[:10], "HEADER")
     res_x, res_y = int(values[11]), int(values[12])  # type: ignore[call-overload]
     if not (
         0 < res_x <= MAX_RESOLUTION and 0 < res_y <= MAX_RESOLUTION and res_x * res_y <= MAX_PIXELS
     ):
         raise PrinterFileError(f"resolution {res_x} × {res_y} out of range", "HEADER")
-    per_layer = bool(values[16])
-    print_time = int(values[17])  # type: ignore[call-overload]
+    return _Header(floats, res_x, res_y, bool(values[16]), int(values[17]))  # type: ignore[call-overload]
 
-    if addresses["preview"]:
-        size = r.table(addresses["preview"], "PREVIEW")
-        pw, _x, ph = r.unpack("<I4sI", addresses["preview"] + 16, "PREVIEW")
-        assert isinstance(pw, int) and isinstance(ph, int)
-        if pw > 4096 or ph > 4096 or size != 28 + pw * ph * 2:
-            raise PrinterFileError(f"PREVIEW {pw} × {ph} does not fit length {size}", "PREVIEW")
-        if addresses["preview"] + size > len(data):
-            raise PrinterFileError("PREVIEW runs past the end of the file", "PREVIEW")
 
-    if addresses["colortable"]:
-        _full, grey_count = r.unpack("<II", addresses["colortable"], "COLORTABLE")
-        assert isinstance(grey_count, int)
-        if grey_count > 256:
-            raise PrinterFileError(f"colour table with {grey_count} greys", "COLORTABLE")
-        r.unpack(f"<{grey_count}BI", addresses["colortable"] + 8, "COLORTABLE")
+def _check_preview(r: _Reader, address: int) -> None:
+    size = r.table(address, "PREVIEW")
+    pw, _x, ph = r.unpack(PREVIEW, address + TABLE_PREFIX.size, "PREVIEW")
+    assert isinstance(pw, int) and isinstance(ph, int)
+    if pw > 4096 or ph > 4096 or size != 28 + pw * ph * 2:
+        raise PrinterFileError(f"PREVIEW {pw} × {ph} does not fit length {size}", "PREVIEW")
+    if address + size > len(r.data):
+        raise PrinterFileError("PREVIEW runs past the end of the file", "PREVIEW")
 
-    display_w = display_h = machine_z = 0.0
-    machine_name = ""
-    if version >= 516:
-        if addresses["extra"]:
-            r.table(addresses["extra"], "EXTRA")
-            r.unpack("<I6fI6f", addresses["extra"] + 16, "EXTRA")
-        if addresses["machine"]:
-            if r.table(addresses["machine"], "MACHINE") != 156:
-                raise PrinterFileError("MACHINE table length is not 156", "MACHINE")
-            machine_name = r.name(addresses["machine"] + 16, "MACHINE", 96)
-            image_format = r.name(addresses["machine"] + 112, "MACHINE", 16)
-            if image_format.lower() != "pw0img":
-                raise PrinterFileError(f"layer format {image_format!r} is not pw0Img", "MACHINE")
-            mvalues = r.unpack("<II3fII", addresses["machine"] + 128, "MACHINE")
-            display_w, display_h, machine_z = _finite(mvalues[2:5], "MACHINE")
-    software = ""
-    if version >= 517:
-        if addresses["software"]:
-            software = r.name(addresses["software"], "SOFTWARE", 32)
-            (slen,) = r.unpack("<I", addresses["software"] + 32, "SOFTWARE")
-            if slen != 164:
-                raise PrinterFileError(f"SOFTWARE length {slen}, expected 164", "SOFTWARE")
-            r.unpack("<128s", addresses["software"] + 36, "SOFTWARE")
-        if addresses["model"]:
-            r.table(addresses["model"], "MODEL")
-            r.unpack("<6fIf", addresses["model"] + 16, "MODEL")
 
-    length = r.table(addresses["layerdef"], "LAYERDEF")
-    (count,) = r.unpack("<I", addresses["layerdef"] + 16, "LAYERDEF")
+def _check_color_table(r: _Reader, address: int) -> None:
+    _full, grey_count = r.unpack(COLOR_TABLE, address, "COLORTABLE")
+    assert isinstance(grey_count, int)
+    if grey_count > 256:
+        raise PrinterFileError(f"colour table with {grey_count} greys", "COLORTABLE")
+    r.unpack(f"<{grey_count}BI", address + COLOR_TABLE.size, "COLORTABLE")
+
+
+def _check_extra(r: _Reader, address: int) -> None:
+    r.table(address, "EXTRA")
+    r.unpack(EXTRA, address + TABLE_PREFIX.size, "EXTRA")
+
+
+def _read_machine(r: _Reader, address: int) -> _Machine:
+    if r.table(address, "MACHINE") != 156:
+        raise PrinterFileError("MACHINE table length is not 156", "MACHINE")
+    values = r.unpack(MACHINE, address + TABLE_PREFIX.size, "MACHINE")
+    image_format = _text(values[1])
+    if image_format.lower() != "pw0img":
+        raise PrinterFileError(f"layer format {image_format!r} is not pw0Img", "MACHINE")
+    display_w, display_h, machine_z = _finite(values[4:7], "MACHINE")
+    return _Machine(_text(values[0]), display_w, display_h, machine_z)
+
+
+def _read_software(r: _Reader, address: int) -> str:
+    name, length, _strings = r.unpack(SOFTWARE, address, "SOFTWARE")
+    if length != 164:
+        raise PrinterFileError(f"SOFTWARE length {length}, expected 164", "SOFTWARE")
+    return _text(name)
+
+
+def _check_model(r: _Reader, address: int) -> None:
+    r.table(address, "MODEL")
+    r.unpack(MODEL, address + TABLE_PREFIX.size, "MODEL")
+
+
+def _read_layers(
+    r: _Reader, address: int, header: _Header, validate_layers: bool, warnings: list[str]
+) -> list[LayerRecord]:
+    data = r.data
+    length = r.table(address, "LAYERDEF")
+    (count,) = r.unpack(LAYER_COUNT, address + TABLE_PREFIX.size, "LAYERDEF")
     assert isinstance(count, int)
-    if not 1 <= count <= MAX_LAYERS or length != 4 + 32 * count:
+    if not 1 <= count <= MAX_LAYERS or length != LAYER_COUNT.size + LAYER_RECORD.size * count:
         raise PrinterFileError(f"{count} layers do not fit table length {length}", "LAYERDEF")
+    first_record = address + TABLE_PREFIX.size + LAYER_COUNT.size
     layers = []
     checked: dict[tuple[int, int], int] = {}
-    warnings: list[str] = []
     referenced = 0
     for i in range(count):
-        rec = r.unpack("<II4fII", addresses["layerdef"] + 20 + 32 * i, "LAYERDEF")
-        address, size = int(rec[0]), int(rec[1])  # type: ignore[call-overload]
+        rec = r.unpack(LAYER_RECORD, first_record + LAYER_RECORD.size * i, "LAYERDEF")
+        data_address, size = int(rec[0]), int(rec[1])  # type: ignore[call-overload]
         lift_h, lift_s, exposure, height = _finite(rec[2:6], "LAYERDEF")
-        if address + size > len(data) or size == 0:
+        if data_address + size > len(data) or size == 0:
             raise PrinterFileError(
-                f"layer {i} data {address}+{size} is outside the file", "LAYERDEF"
+                f"layer {i} data {data_address}+{size} is outside the file", "LAYERDEF"
             )
         if exposure < 0 or height < 0:
             raise PrinterFileError(f"layer {i} has a negative exposure or height", "LAYERDEF")
-        layer = LayerRecord(address, size, lift_h, lift_s, exposure, height, int(rec[6]))  # type: ignore[call-overload]
+        layer = LayerRecord(data_address, size, lift_h, lift_s, exposure, height, int(rec[6]))  # type: ignore[call-overload]
         referenced += size
         if referenced > 4 * len(data):
             # Layers may share data, but not thousands of times over: that is a file made to
@@ -579,9 +685,14 @@ def _read(data: bytes, validate_layers: bool) -> PhotonFile:
                 "layer data is referenced far more often than it exists", "LAYERDEF"
             )
         if validate_layers:
-            key = (address, size)
+            key = (data_address, size)
             if key not in checked:
-                runs = pw0_runs(data[address : address + size], res_x, res_y, tolerant=True)
+                runs = pw0_runs(
+                    data[data_address : data_address + size],
+                    header.resolution_x,
+                    header.resolution_y,
+                    tolerant=True,
+                )
                 checked[key] = runs.lit
                 # UVtools' decoder accepts these too; a printer may not: say so.
                 warnings += [f"layer {i}: {problem}" for problem in runs.problems()]
@@ -591,21 +702,47 @@ def _read(data: bytes, validate_layers: bool) -> PhotonFile:
                     f"layer {i}: {lit} lit pixels, LAYERDEF says {layer.non_zero_pixels}", "PW0"
                 )
         layers.append(layer)
+    return layers
+
+
+def _read(data: bytes, validate_layers: bool) -> PhotonFile:
+    r = _Reader(data)
+    version, addresses = _read_filemark(r)
+    header = _read_header(r, addresses["header"], version)
+    if addresses["preview"]:
+        _check_preview(r, addresses["preview"])
+    if addresses["colortable"]:
+        _check_color_table(r, addresses["colortable"])
+    machine = _Machine()
+    if version >= 516:
+        if addresses["extra"]:
+            _check_extra(r, addresses["extra"])
+        if addresses["machine"]:
+            machine = _read_machine(r, addresses["machine"])
+    software = ""
+    if version >= 517:
+        if addresses["software"]:
+            software = _read_software(r, addresses["software"])
+        if addresses["model"]:
+            _check_model(r, addresses["model"])
+    warnings: list[str] = []
+    layers = _read_layers(r, addresses["layerdef"], header, validate_layers, warnings)
     end = max(layer.data_address + layer.data_length for layer in layers)
     if end < len(data) and end >= max(addresses.values()):
         warnings.append(f"{len(data) - end} bytes after the last layer's data")
     for warning in warnings:
         logger.warning("[printer] job file: %s", warning)
 
+    floats = header.floats
     return PhotonFile(
         version=version,
-        machine_name=machine_name,
-        resolution_x=res_x,
-        resolution_y=res_y,
+        machine_name=machine.name,
+        resolution_x=header.resolution_x,
+        resolution_y=header.resolution_y,
         pixel_size_um=floats[0],
-        display_width=display_w,
-        display_height=display_h,
-        machine_z=machine_z,
+        display_width=machine.display_width,
+        display_height=machine.display_height,
+        machine_z=machine.machine_z,
         exposure_time=floats[2],
         bottom_exposure_time=floats[4],
         bottom_layers=floats[5],
@@ -614,8 +751,8 @@ def _read(data: bytes, validate_layers: bool) -> PhotonFile:
         lift_speed=floats[7],
         retract_speed=floats[8],
         wait_before_cure=floats[3],
-        per_layer_settings=per_layer,
-        print_time=print_time,
+        per_layer_settings=header.per_layer,
+        print_time=header.print_time,
         software=software,
         layers=layers,
         addresses=addresses,
