@@ -19,15 +19,14 @@ from pmt_lab.drivers.transport import ScriptedTransport, SerialTransport
 from pmt_lab.simulators.caliper import CaliperSimulator
 from pmt_lab.simulators.faults import Fault
 from pmt_lab.simulators.server import serve_pty
+from tests.drivers.scripted import scripted
 
 
 async def test_scripted_reading() -> None:
-    transport = ScriptedTransport([(b"1\r", b"01A+00012.34\r"), (b"1\r", b"01A-00000.50\r")])
-    caliper = MitutoyoCaliper(transport)
-    await caliper.open()
-    assert await caliper.read() == pytest.approx(12.34)
-    assert (await caliper.measure("width")).value == pytest.approx(-0.5)
-    transport.assert_consumed()
+    steps = [(b"1\r", b"01A+00012.34\r"), (b"1\r", b"01A-00000.50\r")]
+    async with scripted(MitutoyoCaliper, steps) as caliper:
+        assert await caliper.read() == pytest.approx(12.34)
+        assert (await caliper.measure("width")).value == pytest.approx(-0.5)
 
 
 @pytest.mark.parametrize(

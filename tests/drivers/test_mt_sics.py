@@ -17,6 +17,7 @@ from pmt_lab.drivers.mt_sics import (
     tokenize,
 )
 from pmt_lab.drivers.transport import ScriptedTransport, Step
+from tests.drivers.scripted import scripted
 
 I0 = (
     b"I0\r\n",
@@ -33,14 +34,8 @@ IDENTIFY: list[Step] = [
 
 
 async def run_script(script: list[Step], body) -> MettlerToledoBalance:
-    transport = ScriptedTransport([*IDENTIFY, *script])
-    balance = MettlerToledoBalance(transport, timeout=0.5)
-    await balance.open()
-    try:
+    async with scripted(MettlerToledoBalance, [*IDENTIFY, *script], timeout=0.5) as balance:
         await body(balance)
-    finally:
-        await balance.close()
-    transport.assert_consumed()
     return balance
 
 
@@ -316,14 +311,17 @@ async def test_cancelled_weighing_is_cancelled_on_the_balance_before_the_next_co
     balance = MettlerToledoBalance(transport, timeout=5.0, stable_timeout=5.0)
     await balance.open()
 
+    reading = asyncio.Event()
+
     async def never(terminator: bytes, timeout: float) -> bytes:  # noqa: ASYNC109
-        await asyncio.sleep(10)
+        reading.set()
+        await asyncio.Event().wait()  # the balance is still settling when it is cancelled
         return b""
 
     original = transport.read_until
     transport.read_until = never  # type: ignore[method-assign]
     task = asyncio.create_task(balance.weigh())
-    await asyncio.sleep(0.01)
+    await reading.wait()  # cancel while the driver waits for the reply, not before it sent
     task.cancel()
     with pytest.raises(asyncio.CancelledError):
         await task

@@ -10,6 +10,7 @@ from pmt_lab.drivers.balance import Balance
 from pmt_lab.drivers.errors import BalanceError
 from pmt_lab.drivers.sartorius import SartoriusBalance, parse_sbi_reading
 from pmt_lab.drivers.transport import ScriptedTransport, Step
+from tests.drivers.scripted import scripted
 
 OPEN: list[Step] = [
     (b"\x1bx1_\r\n", b"BCE224I-1S\r\n"),
@@ -19,24 +20,21 @@ OPEN: list[Step] = [
 
 
 async def test_open_weigh_zero_tare() -> None:
-    transport = ScriptedTransport(
-        [
-            *OPEN,
-            (b"\x1bP\r\n", b"N     +    0.0062    \r\n"),  # moving: unit blank
-            (b"\x1bP\r\n", b"N     +    0.0061 g  \r\n"),
-            (b"\x1bV\r\n", b""),
-            (b"\x1bU\r\n", b""),
-            (b"\x1bP\r\n", b"-    1.2345 g  \r\n"),
-        ]
-    )
-    balance: Balance = SartoriusBalance(transport, poll_interval=0.0)
-    await balance.open()
-    reading = await balance.weigh()
-    assert reading.stable and reading.mass == pytest.approx(0.0061)
-    await balance.zero()
-    await balance.tare()
-    assert (await balance.weigh_immediately()).mass == pytest.approx(-1.2345)
-    transport.assert_consumed()
+    steps = [
+        *OPEN,
+        (b"\x1bP\r\n", b"N     +    0.0062    \r\n"),  # moving: unit blank
+        (b"\x1bP\r\n", b"N     +    0.0061 g  \r\n"),
+        (b"\x1bV\r\n", b""),
+        (b"\x1bU\r\n", b""),
+        (b"\x1bP\r\n", b"-    1.2345 g  \r\n"),
+    ]
+    async with scripted(SartoriusBalance, steps, poll_interval=0.0) as sartorius:
+        balance: Balance = sartorius
+        reading = await balance.weigh()
+        assert reading.stable and reading.mass == pytest.approx(0.0061)
+        await balance.zero()
+        await balance.tare()
+        assert (await balance.weigh_immediately()).mass == pytest.approx(-1.2345)
 
 
 @pytest.mark.parametrize(
@@ -76,17 +74,13 @@ def test_fuzz_sbi_parser(line: str) -> None:
 
 
 async def test_stream_polls_print() -> None:
-    transport = ScriptedTransport(
-        [*OPEN, (b"\x1bP\r\n", b"+    1.0000 g  \r\n"), (b"\x1bP\r\n", b"+    1.0001 g  \r\n")]
-    )
-    balance = SartoriusBalance(transport, poll_interval=0.0)
-    await balance.open()
-    readings = []
-    stream = balance.stream()
-    async for reading in stream:
-        readings.append(reading.mass)
-        if len(readings) == 2:
-            break
-    await stream.aclose()
-    assert readings == pytest.approx([1.0, 1.0001])
-    transport.assert_consumed()
+    steps = [*OPEN, (b"\x1bP\r\n", b"+    1.0000 g  \r\n"), (b"\x1bP\r\n", b"+    1.0001 g  \r\n")]
+    async with scripted(SartoriusBalance, steps, poll_interval=0.0) as balance:
+        readings = []
+        stream = balance.stream()
+        async for reading in stream:
+            readings.append(reading.mass)
+            if len(readings) == 2:
+                break
+        await stream.aclose()
+        assert readings == pytest.approx([1.0, 1.0001])

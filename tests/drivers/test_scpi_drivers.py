@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from contextlib import AbstractAsyncContextManager
+
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -11,6 +13,7 @@ from pmt_lab.drivers.errors import DeviceError, LampError, RadiometerError
 from pmt_lab.drivers.pm100 import ThorlabsPM100
 from pmt_lab.drivers.scpi import parse_bool, parse_error, parse_float, parse_identity
 from pmt_lab.drivers.transport import ScriptedTransport, Step
+from tests.drivers.scripted import scripted
 
 NO_ERROR = (b"SYST:ERR?\n", b'+0,"No error"\n')
 
@@ -36,23 +39,20 @@ LAMP_OPEN = [
 ]
 
 
-async def lamp_with(
+def lamp_with(
     script: list[Step], max_current: float = 1.0
-) -> tuple[ThorlabsDC2200, ScriptedTransport]:
-    transport = ScriptedTransport([*LAMP_OPEN, *script])
-    lamp = ThorlabsDC2200(transport, timeout=0.1, max_current=max_current)
-    await lamp.open()
-    return lamp, transport
+) -> AbstractAsyncContextManager[ThorlabsDC2200]:
+    """An opened DC2200 over ``script`` (after the opening exchange), consumed exactly."""
+    return scripted(ThorlabsDC2200, [*LAMP_OPEN, *script], timeout=0.1, max_current=max_current)
 
 
 async def test_lamp_open_identifies_and_switches_off() -> None:
-    lamp, transport = await lamp_with([])
-    assert lamp.identity is not None and lamp.identity.serial_number == "M00123456"
-    transport.assert_consumed()
+    async with lamp_with([]) as lamp:
+        assert lamp.identity is not None and lamp.identity.serial_number == "M00123456"
 
 
 async def test_lamp_set_current_uses_thorlabs_headers_verbatim() -> None:
-    lamp, transport = await lamp_with(
+    async with lamp_with(
         [
             *query("SOURCE1:CURRENT:LIMIT?", "1.000000E+00"),
             *write("SOURCE1:MODE CC"),
@@ -62,15 +62,14 @@ async def test_lamp_set_current_uses_thorlabs_headers_verbatim() -> None:
             *query("OUTPUT1:STATE?", "1"),
             *query("SENSE3:CURRENT:DATA?", "6.999000E-01"),
         ]
-    )
-    await lamp.set_current(0.7)
-    await lamp.set_output(True)
-    assert await lamp.measured_current() == pytest.approx(0.6999)
-    transport.assert_consumed()
+    ) as lamp:
+        await lamp.set_current(0.7)
+        await lamp.set_output(True)
+        assert await lamp.measured_current() == pytest.approx(0.6999)
 
 
 async def test_lamp_brightness_and_status() -> None:
-    lamp, transport = await lamp_with(
+    async with lamp_with(
         [
             *write("SOURCE1:MODE CB"),
             *write("SOURCE1:CBRIGHTNESS:BRIGHTNESS 50.00"),
@@ -82,48 +81,39 @@ async def test_lamp_brightness_and_status() -> None:
             *query("OUTPUT1:PROTECTION:INTLOCK:TRIPPED?", "0"),
             *query("OUTPUT1:PROTECTION:TEMPERATURE:HEAD:TRIPPED?", "0"),
         ]
-    )
-    await lamp.set_brightness(50.0)
-    status = await lamp.status()
-    assert status.mode == "CB" and not status.output_on and status.current_limit == 1.0
-    transport.assert_consumed()
+    ) as lamp:
+        await lamp.set_brightness(50.0)
+        status = await lamp.status()
+        assert status.mode == "CB" and not status.output_on and status.current_limit == 1.0
 
 
 async def test_refused_command_raises_with_the_scpi_code() -> None:
-    lamp, transport = await lamp_with(
-        [*write("SOURCE1:MODE CB", b'-224,"Illegal parameter value"')]
-    )
-    with pytest.raises(LampError) as info:
-        await lamp.set_brightness(10.0)
-    assert info.value.code == "-224"
-    transport.assert_consumed()
+    async with lamp_with([*write("SOURCE1:MODE CB", b'-224,"Illegal parameter value"')]) as lamp:
+        with pytest.raises(LampError) as info:
+            await lamp.set_brightness(10.0)
+        assert info.value.code == "-224"
 
 
 async def test_current_range_is_checked_before_sending() -> None:
-    lamp, transport = await lamp_with(
-        [*query("SOURCE1:CURRENT:LIMIT?", "2.0E+00")], max_current=0.8
-    )
-    with pytest.raises(LampError, match="at most 0.8 A") as info:
-        await lamp.set_current(0.9)
-    assert info.value.code == "RANGE"
-    transport.assert_consumed()
+    async with lamp_with([*query("SOURCE1:CURRENT:LIMIT?", "2.0E+00")], max_current=0.8) as lamp:
+        with pytest.raises(LampError, match="at most 0.8 A") as info:
+            await lamp.set_current(0.9)
+        assert info.value.code == "RANGE"
 
 
 async def test_output_read_back_mismatch_is_an_error() -> None:
-    lamp, transport = await lamp_with([*write("OUTPUT1:STATE ON"), *query("OUTPUT1:STATE?", "0")])
-    with pytest.raises(LampError) as info:
-        await lamp.set_output(True)
-    assert info.value.code == "READBACK"
-    transport.assert_consumed()
+    async with lamp_with([*write("OUTPUT1:STATE ON"), *query("OUTPUT1:STATE?", "0")]) as lamp:
+        with pytest.raises(LampError) as info:
+            await lamp.set_output(True)
+        assert info.value.code == "READBACK"
 
 
 async def test_safe_state_retries_then_reports() -> None:
     failing = [*write("OUTPUT1:STATE OFF"), *query("OUTPUT1:STATE?", "1")] * 3
-    lamp, transport = await lamp_with(failing)
-    with pytest.raises(LampError) as info:
-        await lamp.safe_state()
-    assert info.value.code == "SAFE_STATE"
-    transport.assert_consumed()
+    async with lamp_with(failing) as lamp:
+        with pytest.raises(LampError) as info:
+            await lamp.safe_state()
+        assert info.value.code == "SAFE_STATE"
 
 
 async def test_wrong_instrument_is_refused() -> None:
@@ -152,14 +142,12 @@ PM_OPEN = [
 
 
 async def test_radiometer_irradiance_over_the_aperture() -> None:
-    transport = ScriptedTransport([*PM_OPEN, *query("MEAS:POW?", "1.418000E-01")])
-    meter = ThorlabsPM100(transport, sensor_area=0.709)
-    await meter.open()
-    assert meter.sensor == "S120VC"
-    reading = await meter.read()
-    assert reading.power == pytest.approx(0.1418)
-    assert reading.irradiance == pytest.approx(200.0)
-    transport.assert_consumed()
+    steps = [*PM_OPEN, *query("MEAS:POW?", "1.418000E-01")]
+    async with scripted(ThorlabsPM100, steps, sensor_area=0.709) as meter:
+        assert meter.sensor == "S120VC"
+        reading = await meter.read()
+        assert reading.power == pytest.approx(0.1418)
+        assert reading.irradiance == pytest.approx(200.0)
 
 
 async def test_radiometer_wavelength_read_back() -> None:
@@ -208,40 +196,37 @@ async def test_fuzz_lamp_with_random_reply_bytes(reply: bytes) -> None:
 
 
 async def test_error_queue_is_drained() -> None:
-    lamp, transport = await lamp_with(
+    async with lamp_with(
         [
             (b"SYST:ERR?\n", b'-113,"Undefined header"\n'),
             (b"SYST:ERR?\n", b'-224,"Illegal parameter value"\n'),
             NO_ERROR,
         ]
-    )
-    assert await lamp.errors() == [(-113, "Undefined header"), (-224, "Illegal parameter value")]
-    transport.assert_consumed()
+    ) as lamp:
+        assert await lamp.errors() == [
+            (-113, "Undefined header"),
+            (-224, "Illegal parameter value"),
+        ]
 
 
 async def test_radiometer_power_and_implausible_values() -> None:
-    transport = ScriptedTransport(
-        [*PM_OPEN, *query("MEAS:POW?", "1.0E-03"), *query("MEAS:POW?", "5.0E+01")]
-    )
-    meter = ThorlabsPM100(transport, sensor_area=1.0)
-    await meter.open()
-    assert await meter.power() == pytest.approx(0.001)
-    with pytest.raises(RadiometerError) as info:
-        await meter.power()
-    assert info.value.code == "GARBLED"
-    transport.assert_consumed()
+    steps = [*PM_OPEN, *query("MEAS:POW?", "1.0E-03"), *query("MEAS:POW?", "5.0E+01")]
+    async with scripted(ThorlabsPM100, steps, sensor_area=1.0) as meter:
+        assert await meter.power() == pytest.approx(0.001)
+        with pytest.raises(RadiometerError) as info:
+            await meter.power()
+        assert info.value.code == "GARBLED"
 
 
 async def test_late_reply_after_a_timeout_is_skipped_by_resynchronising() -> None:
-    lamp, transport = await lamp_with(
+    async with lamp_with(
         [
             (b"SENSE3:CURRENT:DATA?\n", b""),  # the reply comes too late…
             (b"*IDN?\n", b"6.999E-01\nThorlabs,DC2200,M00123456,1.0.4\n"),  # …and is skipped
             *query("OUTPUT1:STATE?", "0"),
         ]
-    )
-    with pytest.raises(LampError) as info:
-        await lamp.measured_current()
-    assert info.value.is_timeout
-    assert await lamp.is_on() is False
-    transport.assert_consumed()
+    ) as lamp:
+        with pytest.raises(LampError) as info:
+            await lamp.measured_current()
+        assert info.value.is_timeout
+        assert await lamp.is_on() is False

@@ -10,20 +10,16 @@ import trimesh
 from numpy.typing import NDArray
 
 from pmt_lab.morph import MorphResult
-from pmt_lab.printers import PrinterProfile
 from pmt_lab.simulators.coupons import CouponModel
 from pmt_lab.simulators.film import DriedFilm, film_frame, scan_film
+from tests.printer_profiles import tiny_profile
 
-PROFILE = PrinterProfile(
+PROFILE = tiny_profile(
+    120,
+    80,
+    pitch=0.5,
     key="coarse-test",
     machine_name="Coarse test panel",
-    resolution_x=120,
-    resolution_y=80,
-    display_width=60.0,
-    display_height=40.0,
-    machine_z=10.0,
-    file_format="pm3n",
-    file_version=517,
     transform="mirror-x",
 )
 

@@ -12,22 +12,12 @@ from pmt_lab.clock import VirtualClock
 from pmt_lab.drivers.errors import PrinterError, PrinterFileError
 from pmt_lab.drivers.printer.job import ExposureFlow, build_job
 from pmt_lab.drivers.transport import NEWLINE, LineChannel, SerialTransport
-from pmt_lab.printers import PrinterProfile
 from pmt_lab.simulators.faults import Fault
 from pmt_lab.simulators.printer import PrinterConsole, PrinterSimulator
 from pmt_lab.simulators.server import serve_socket
+from tests.printer_profiles import tiny_profile
 
-PROFILE = PrinterProfile(
-    key="tiny",
-    machine_name="Tiny",
-    resolution_x=60,
-    resolution_y=40,
-    display_width=2.1,
-    display_height=1.4,
-    machine_z=10.0,
-    file_format="pm3n",
-    file_version=517,
-)
+PROFILE = tiny_profile(60, 40)
 
 
 @pytest.fixture

@@ -11,20 +11,11 @@ from hypothesis import strategies as st
 
 from pmt_lab.drivers.errors import PrinterFileError
 from pmt_lab.drivers.printer.anycubic import PhotonLayer, read_photon, write_photon
-from pmt_lab.drivers.printer.profiles import PrinterProfile, get_profile
+from pmt_lab.printers import PrinterProfile, get_profile
+from tests.printer_profiles import TINY
 
 MONO2 = get_profile("photon-mono-2")
-SMALL = PrinterProfile(
-    key="tiny",
-    machine_name="Tiny",
-    resolution_x=64,
-    resolution_y=40,
-    display_width=2.24,
-    display_height=1.40,
-    machine_z=10.0,
-    file_format="pm3n",
-    file_version=517,
-)
+SMALL = TINY
 
 
 def one_layer(profile: PrinterProfile, exposure: float = 85.0) -> tuple[np.ndarray, bytes]:

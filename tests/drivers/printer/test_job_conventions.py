@@ -27,22 +27,13 @@ from pmt_lab.drivers.pm100 import ThorlabsPM100
 from pmt_lab.drivers.printer.anycubic import PhotonLayer, read_photon, write_photon
 from pmt_lab.drivers.printer.calibration import calibration_pattern
 from pmt_lab.drivers.printer.job import build_job
-from pmt_lab.drivers.printer.profiles import PROFILES, PrinterProfile
 from pmt_lab.drivers.printer.pw0 import decode_pw0, encode_pw0, pw0_runs
 from pmt_lab.drivers.printer.sl1 import read_sl1, write_sl1
 from pmt_lab.errors import BadInputError
+from pmt_lab.printers import PROFILES, PrinterProfile
+from tests.printer_profiles import TINY
 
-SMALL = PrinterProfile(
-    key="tiny",
-    machine_name="Tiny",
-    resolution_x=64,
-    resolution_y=40,
-    display_width=2.24,
-    display_height=1.40,
-    machine_z=10.0,
-    file_format="pm3n",
-    file_version=517,
-)
+SMALL = TINY
 
 # (field, struct code) in UVtools' FieldOrder; "12s" etc. are NUL-terminated strings.
 FILEMARK = [("Mark", "12s"), ("Version", "I"), ("NumberOfTables", "I"), ("HeaderAddress", "I")]

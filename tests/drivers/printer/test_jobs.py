@@ -17,22 +17,12 @@ from pmt_lab.drivers.printer.anycubic import read_photon
 from pmt_lab.drivers.printer.calibration import calibration_pattern
 from pmt_lab.drivers.printer.delivery import deliver
 from pmt_lab.drivers.printer.job import ExposureFlow, build_job
-from pmt_lab.drivers.printer.profiles import PROFILES, PrinterProfile, get_profile, pitch_note
 from pmt_lab.drivers.printer.sl1 import read_sl1, write_sl1
 from pmt_lab.errors import BadInputError
+from pmt_lab.printers import PROFILES, PrinterProfile, get_profile, pitch_note
+from tests.printer_profiles import tiny_profile
 
-SMALL = PrinterProfile(
-    key="tiny",
-    machine_name="Tiny",
-    resolution_x=50,
-    resolution_y=30,
-    display_width=1.75,
-    display_height=1.05,
-    machine_z=10.0,
-    file_format="pm3n",
-    file_version=517,
-    transform="rotate-180",
-)
+SMALL = tiny_profile(50, 30, transform="rotate-180")
 
 
 def design(profile: PrinterProfile) -> np.ndarray:
