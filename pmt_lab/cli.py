@@ -35,6 +35,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
         "evaluate_cmd",
         "scan-to-target deviation: registration, deviation map, edge shells",
     ),
+    "sweep": ("sweep_cmd", "parameter sweep of design + forward model, one Dask task per point"),
     "status": ("status", "show the station's config, database and devices"),
     "config": ("config_cmd", "show or create the station config"),
     "db": ("db_cmd", "sample database schema"),

@@ -266,6 +266,27 @@ class NotifySection(_Section):
     600."""
 
 
+class SweepSection(_Section):
+    """Design sweeps (``pmt-lab sweep``) on Dask."""
+
+    scheduler: str | None = None
+    """Dask scheduler address, e.g. ``tcp://cluster.lab:8786``; empty: a local cluster on
+    this machine (``--scheduler`` overrides it)."""
+
+    workers: int = Field(default=0, ge=0, le=1024)
+    """Worker processes of the local cluster, 1 to 1024; 0: one per CPU core."""
+
+    cache_dir: Path | None = None
+    """Folder of the finished sweep points, shared by every sweep (default:
+    ``sweep-points`` in ``database.data_dir``); put it on shared storage to share points
+    between machines."""
+
+    @field_validator("scheduler", "cache_dir", mode="before")
+    @classmethod
+    def _empty_is_unset(cls, value: object) -> object:
+        return None if value == "" else value
+
+
 #: Dotted config fields whose values are secrets: never shown, never logged.
 SECRET_FIELDS = frozenset({"database.password", "notify.urls"})
 
@@ -307,6 +328,9 @@ class Settings(BaseSettings):
 
     notify: NotifySection = Field(default_factory=NotifySection)
     """Notifications when the bench needs a person."""
+
+    sweep: SweepSection = Field(default_factory=SweepSection)
+    """Design sweeps on Dask."""
 
     @classmethod
     def settings_customise_sources(cls, settings_cls, init_settings, *args, **kwargs):  # type: ignore[no-untyped-def]
