@@ -256,15 +256,32 @@ def _check_number(name: str, value: object, low: float, high: float, unit: str) 
         raise _bad(f"{name} = {value!r} {unit}: allowed {low:g}–{high:g} {unit}")
 
 
-def _check_job(
-    profile: PrinterProfile,
-    layers: Sequence[PhotonLayer],
-    version: int,
-    retract_speed: float,
-    wait_before_cure: float,
-    bottom_layers: int,
-) -> None:
+@dataclass(frozen=True)
+class _Job:
+    """What :func:`write_photon` was asked for; the per-table writers read it."""
+
+    profile: PrinterProfile
+    layers: Sequence[PhotonLayer]
+    version: int
+    retract_speed: float
+    wait_before_cure: float
+    bottom_layers: int
+
+    @property
+    def first(self) -> PhotonLayer:
+        """Layer 0 (its exposure and lift are the bottom layers')."""
+        return self.layers[0]
+
+    @property
+    def normal(self) -> PhotonLayer:
+        """The first normal layer (the last layer when every layer is a bottom layer)."""
+        return self.layers[min(self.bottom_layers, len(self.layers) - 1)]
+
+
+def _check_job(job: _Job) -> None:
     """Reject what the printer would not accept, naming field, value and allowed range."""
+    profile, layers, version = job.profile, job.layers, job.version
+    bottom_layers = job.bottom_layers
     if version not in VERSIONS:
         raise _bad(f"version = {version!r}: allowed {', '.join(map(str, VERSIONS))}")
     if not layers:
@@ -273,8 +290,8 @@ def _check_job(
         raise _bad(f"{len(layers)} layers: at most {MAX_LAYERS}")
     if not isinstance(bottom_layers, int) or not 1 <= bottom_layers <= len(layers):
         raise _bad(f"bottom_layers = {bottom_layers!r}: allowed 1–{len(layers)}")
-    _check_number("retract_speed", retract_speed, 0.1, 100.0, "mm/s")
-    _check_number("wait_before_cure", wait_before_cure, 0.0, 600.0, "s")
+    _check_number("retract_speed", job.retract_speed, 0.1, 100.0, "mm/s")
+    _check_number("wait_before_cure", job.wait_before_cure, 0.0, 600.0, "s")
     limits = profile.exposure_limits
     for i, layer in enumerate(layers):
         image = np.asanyarray(layer.image)
@@ -297,26 +314,18 @@ def _table(name: str, length: int) -> bytes:
     return TABLE_PREFIX.pack(name.encode("ascii"), length)
 
 
-def _header_table(
-    profile: PrinterProfile,
-    layers: Sequence[PhotonLayer],
-    version: int,
-    retract_speed: float,
-    wait_before_cure: float,
-    bottom_layers: int,
-) -> bytes:
-    first = layers[0]
-    normal = layers[min(bottom_layers, len(layers) - 1)]  # first normal layer (or the last)
+def _header_table(job: _Job) -> bytes:
+    normal, profile, wait = job.normal, job.profile, job.wait_before_cure
     header = HEADER.pack(
         profile.pixel_size_um,
         normal.layer_height,
         normal.exposure_time,
-        wait_before_cure,
-        first.exposure_time,
-        float(bottom_layers),
+        wait,
+        job.first.exposure_time,
+        float(job.bottom_layers),
         normal.lift_height,  # the HEADER's lift is the normal layers' (bottom: EXTRA)
         normal.lift_speed,
-        retract_speed,
+        job.retract_speed,
         0.0,  # volume in ml
         1,  # anti-aliasing
         profile.resolution_x,
@@ -326,14 +335,14 @@ def _header_table(
         b"$\0\0\0",
         # Per-layer settings only when layers really differ: UVtools never sets the flag
         # for Anycubic files by default (prints stopping after the first layer).
-        int(needs_per_layer_settings(layers, bottom_layers)),
-        int(round(sum(layer.exposure_time + wait_before_cure for layer in layers))),
+        int(needs_per_layer_settings(job.layers, job.bottom_layers)),
+        int(round(sum(layer.exposure_time + wait for layer in job.layers))),
         0,  # transition layer count
         0,  # transition layer type
     )
-    if version >= 516:
+    if job.version >= 516:
         header += HEADER_516.pack(0)  # basic (not TSMC) mode
-    if version >= 517:
+    if job.version >= 517:
         header += HEADER_517.pack(0, 0, 0)  # grey, blur level, resin type
     return _table("HEADER", len(header)) + header
 
@@ -348,9 +357,8 @@ def _color_table() -> bytes:
     return COLOR_TABLE.pack(0, 16) + b"\xff" * 16 + struct.pack("<I", 0)
 
 
-def _extra_table(layers: Sequence[PhotonLayer], retract_speed: float, bottom_layers: int) -> bytes:
-    first = layers[0]
-    normal = layers[min(bottom_layers, len(layers) - 1)]
+def _extra_table(job: _Job) -> bytes:
+    first, normal, retract_speed = job.first, job.normal, job.retract_speed
     return _table("EXTRA", 24) + EXTRA.pack(
         2,
         *(first.lift_height, first.lift_speed, retract_speed, 0.0, first.lift_speed),
@@ -445,21 +453,20 @@ def write_photon(
         an unknown version, …); the message names the field, the value and the range.
     """
     version = profile.file_version if version is None else version
-    _check_job(profile, layers, version, retract_speed, wait_before_cure, bottom_layers)
+    job = _Job(profile, layers, version, retract_speed, wait_before_cure, bottom_layers)
+    _check_job(job)
     encoded = [encode_pw0(layer.image) for layer in layers]
     order = table_order(version)
     # Tables in UVtools' write order (LAYERDEF is sized now and filled in last, once the
     # image addresses are known). v515 has no EXTRA table: UVtools points it at the images.
     tables: dict[str, bytes] = {
-        "header": _header_table(
-            profile, layers, version, retract_speed, wait_before_cure, bottom_layers
-        ),
+        "header": _header_table(job),
         "preview": _preview_table(layers[0].image),
         "colortable": _color_table(),
         "layerdef": _layerdef_table(layers, encoded, 0),
     }
     if version >= 516:
-        tables["extra"] = _extra_table(layers, retract_speed, bottom_layers)
+        tables["extra"] = _extra_table(job)
         tables["machine"] = _machine_table(profile, version)
     if version >= 517:
         tables["software"] = _software_table()
