@@ -29,6 +29,7 @@ from numpy.typing import NDArray
 from sqlalchemy import select
 from sqlalchemy.orm import Session
 
+from pmt_lab import design_cache
 from pmt_lab.clock import VirtualClock
 from pmt_lab.config import Settings
 from pmt_lab.db import Database
@@ -43,13 +44,14 @@ from pmt_lab.db.repository import (
 )
 from pmt_lab.drivers.printer.calibration import calibration_pattern
 from pmt_lab.errors import BadInputError
+from pmt_lab.film_cache import FilmCache
 from pmt_lab.notify import database_recorder, notifier_from_settings, sample_label, watch_run
 from pmt_lab.printers import get_profile
 from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
 from pmt_lab.protocols.operator import MeasurementRequest, Request, ScriptedOperator
 from pmt_lab.protocols.pmt import PMT_PROTOCOL, PROTOCOLS, MeasureStep, PMTParameters
 from pmt_lab.protocols.recorder import RunState
-from pmt_lab.records import evaluation_fields, store_design
+from pmt_lab.records import evaluation_fields, mesh_ply_bytes, store_design
 from pmt_lab.station import Station, StationEvaluator, simulated_station
 
 logger = logging.getLogger(__name__)
@@ -97,6 +99,11 @@ class ScriptedTechnician:
     """The dried film once it has morphed: anything with ``vertices`` (n, 3) mm and
     ``faces`` (m, 3) (a :class:`pmt_lab.morph.MorphResult`, or the stored mesh)."""
     _printing: asyncio.Task[Any] | None = None
+    film_cache: Any = None
+    """Stored films of earlier runs (:class:`pmt_lab.film_cache.FilmCache`), or None."""
+    _film_model: asyncio.Future[Any] | None = None
+    """The forward model of the exposed film, running in a child process."""
+    _film_key: str | None = None
 
     def __post_init__(self) -> None:
         from pmt_lab.simulators.coupons import CouponModel
@@ -149,6 +156,11 @@ class ScriptedTechnician:
         if self._printing is not None:
             self.exposures.append(await self._printing)
             self._printing = None
+            if self.scan_folder is not None and self.shape is None:
+                # What the film will dry into is settled now: start its model on the
+                # other core while the film is washed and dried.
+                await self.discard_film()
+                self._start_film()
 
     async def stop_print(self, request: Request) -> None:
         """Tap Stop on the touchscreen: the LCD goes dark."""
@@ -174,14 +186,43 @@ class ScriptedTechnician:
             return self.exposures[-1].layers[0].pixels
         return self._bench().printer_sim.panel_image(self._newest_job())
 
-    async def _dried_shape(self) -> Any:
+    def _start_film(self) -> None:
+        """Start the exposed film's forward model in a child process."""
+        from pmt_lab.film_cache import film_key
         from pmt_lab.simulators.film import DriedFilm
+        from pmt_lab.simulators.film_worker import job_bytes, model_inputs, morph_in_child
 
+        film = DriedFilm(self.coupon, self._bench().printer_sim.profile)
+        panel = self._exposed_panel()
+        job = job_bytes(film, panel)
+        self._film_key = film_key(model_inputs(film, panel))
+        loop = asyncio.get_running_loop()
+        cached = self.film_cache.find(self._film_key) if self.film_cache is not None else None
+        if cached is not None:
+            self._film_model = loop.create_future()
+            self._film_model.set_result(cached)
+        else:
+            self._film_model = loop.create_task(morph_in_child(job, self.notes))
+
+    async def discard_film(self) -> None:
+        """Stop a forward model still running (a repeated exposure, the end of the run)."""
+        task, self._film_model = self._film_model, None
+        if task is not None:
+            task.cancel()
+            await asyncio.wait({task})  # the child is killed; its outcome is not wanted
+            if not task.cancelled():
+                task.exception()
+
+    async def _dried_shape(self) -> Any:
         if self.shape is None:
-            profile = self._bench().printer_sim.profile
-            film = DriedFilm(self.coupon, profile)
-            panel = self._exposed_panel()
-            self.shape = await asyncio.to_thread(film.morph, panel, self.notes)
+            if self._film_model is None:  # resumed after the exposure: no model started yet
+                self._start_film()
+            assert self._film_model is not None
+            self.shape = await self._film_model
+            self._film_model = None
+            fresh = not hasattr(self.shape, "source_run")
+            if fresh and self.film_cache is not None and self._film_key is not None:
+                await asyncio.to_thread(self.film_cache.remember, self._film_key, self.shape)
             if self.on_morphed is not None:
                 await asyncio.to_thread(self.on_morphed, self.shape)
         return self.shape
@@ -240,6 +281,8 @@ def exposure_bitmap(
 
     A design is stored with its files (PNG, FOLD, SVG, printer job, design.json) in the
     database and attached to the sample; a resumed run designs again, deterministically.
+    A design stored before from the same target, parameters and code is reused
+    (:mod:`pmt_lab.design_cache`) instead of solved again.
     """
     if config.target == "calibration-pattern":
         profile = get_profile(settings.printer.profile)
@@ -259,6 +302,17 @@ def exposure_bitmap(
         perimeter=config.perimeter,  # type: ignore[arg-type]
         printer=settings.printer.profile,
     )
+    # The same target, parameters and code made a stored design before: reuse it.
+    key = design_cache.design_key(
+        target.name, mesh_ply_bytes(target.vertices, target.faces), params
+    )
+    cached = design_cache.find(db, key)
+    if cached is not None:
+        if sample_id is not None:
+            design_cache.attach(db, actor, cached, sample_id, target.name, config.perimeter)
+        w, h = cached.pattern_size_mm
+        what = f"{target.name} design, {config.perimeter} perimeter, pattern {w:.1f} × {h:.1f} mm"
+        return cached.pixels, f"{what} (stored design {cached.design_id}, same inputs)"
     result = design(target, params)
     what = (
         f"{target.name} design, {config.perimeter} perimeter, pattern "
@@ -267,7 +321,10 @@ def exposure_bitmap(
     if sample_id is not None:
         with tempfile.TemporaryDirectory() as tmp:
             files = write_all(result, Path(tmp))
-            store_design(db, actor, result, files, sample_id=sample_id, perimeter=config.perimeter)
+            design_id = store_design(
+                db, actor, result, files, sample_id=sample_id, perimeter=config.perimeter
+            )
+        design_cache.remember(db, actor, key, design_id, sample_id)
     return result.raster.pixels, what
 
 
@@ -409,6 +466,7 @@ async def run_dry(
             station.evaluator = StationEvaluator(db, run_sample, config.target, actor)
             technician.scan_folder = settings.database.data_dir / "dry-run" / f"run-{run.run_id}"
             technician.on_morphed = _film_recorder(db, actor, run.run_id, run_sample)
+            technician.film_cache = FilmCache(db, actor, run.run_id, run_sample)
             technician.notes = notes
             if resume_run is not None:
                 technician.shape = stored_film(db, run.run_id)
@@ -427,6 +485,7 @@ async def run_dry(
         try:
             status = await run.execute()
         finally:
+            await technician.discard_film()
             if notifier is not None:
                 await asyncio.to_thread(notifier.close, settings.notify.drain)
     if status != "paused" and usb.parent == settings.database.data_dir / "dry-run":
@@ -456,7 +515,11 @@ def _film_recorder(
                 session,
                 actor,
                 MORPH_EVENT,
-                {"report": report, "stl": digest, "note": DRY_RUN_NOTE},
+                {
+                    "report": report,
+                    "stl": digest,
+                    "note": DRY_RUN_NOTE + getattr(shape, "note", ""),
+                },
                 run_id=run_id,
                 sample_id=sample_id,
             )

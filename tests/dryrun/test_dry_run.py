@@ -37,6 +37,7 @@ STEPS = [
 ]
 
 
+@pytest.mark.timeout(300)  # two dry runs (the second one reuses the first one's design and film)
 def test_dry_run_json_contract_and_records(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
@@ -100,6 +101,18 @@ def test_dry_run_json_contract_and_records(
     assert len(stored.faces) == out["morph"]["report"]["faces"]
     db.dispose()
     assert 5.0 < dose < 6.5  # ~20 mW/cm² (LED droops ~4 % when warm) for 300 s
+
+    # The same target and specimen again: design and film found by their content keys,
+    # and the scan and evaluation come out exactly the same.
+    assert main(["dry-run", "--db", url, "--json", "--seed", "3"]) == 0
+    again = json.loads(capsys.readouterr().out)
+    assert again["run_id"] != out["run_id"] and again["status"] == "completed"
+    assert again["bitmap"].startswith("dome design, none perimeter")
+    assert "(stored design" in again["bitmap"]
+    assert f"reused from run {out['run_id']}" in again["morph"]["note"]
+    assert again["morph"]["report"] == out["morph"]["report"]
+    for key in ("mean_deviation_mm", "max_deviation_mm", "rms_deviation_mm", "shells"):
+        assert again["evaluation"][key] == out["evaluation"][key]
 
 
 @pytest.mark.slow
