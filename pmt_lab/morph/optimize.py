@@ -42,7 +42,7 @@ from pmt_lab.morph import adjoint as adj
 from pmt_lab.morph.design_io import DesignInput, load_design
 from pmt_lab.morph.mesh import FloatArray, IntArray
 from pmt_lab.morph.objective import ShapeObjective
-from pmt_lab.morph.visible import visible_faces, visible_submesh
+from pmt_lab.morph.visible import depth_buffer, visible_area
 
 logger = logging.getLogger(__name__)
 
@@ -59,6 +59,9 @@ ARMIJO = 1e-4
 LINE_SEARCH_STEPS = 5
 #: Halvings of a pattern step whose equilibrium Newton cannot reach directly.
 PATH_DEPTH = 1
+#: Neighbouring rays of the range mesh are joined unless their depths differ by more
+#: than this many ray spacings (a slope of ~76°: steeper is a scanner's shadow edge).
+RANGE_JUMP = 4.0
 #: Printer pixels a rod must be wide at least.
 MIN_ROD_PIXELS = 2.0
 
@@ -139,7 +142,7 @@ class Prediction:
         Membrane area fraction whose smaller principal stretch is below 1 (in
         compression rather than tension).
     visible_fraction
-        Film area fraction on the visible side.
+        Projected area a scanner above sees over the dried film's area.
     """
 
     mean_deviation_pct: float
@@ -334,16 +337,15 @@ def panel_penalty(
     return value, np.asarray((2.0 * PANEL_WEIGHT * excess) @ linear.T)
 
 
-def _vertex_weights(model: Any, visible: NDArray[np.bool_]) -> FloatArray:
-    """Dried rest area of the visible triangles shared onto their corners, mm², (n,)."""
-    mesh = model.mesh
-    p = mesh.vertices[mesh.faces]
-    d1, d2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0]) * model.final_ratio**2
-    w = np.where(visible, area / 3.0, 0.0)
+def _vertex_weights(model: Any, x: FloatArray) -> FloatArray:
+    """The projected area a scanner sees of each triangle (its rays of the depth buffer
+    × spacing²) shared onto its corners, mm², (n,): tuck walls seen edge-on weigh
+    what they show, not their area."""
+    faces = model.mesh.faces
+    seen = visible_area(x, faces, depth_buffer(x, faces))
+    w = np.repeat(seen / 3.0, 3)
     return np.asarray(
-        np.bincount(mesh.faces.reshape(-1), np.repeat(w, 3), minlength=len(mesh.vertices)),
-        dtype=np.float64,
+        np.bincount(faces.reshape(-1), w, minlength=len(model.mesh.vertices)), dtype=np.float64
     )
 
 
@@ -377,16 +379,17 @@ def predict(
     from pmt_lab.evaluation import evaluate
 
     x, faces = result.vertices, result.faces
-    seen = visible_faces(x, faces)
-    sv, sf, _ = visible_submesh(x, faces, seen)
+    # what a scanner above the film returns: the depth buffer's hits as a range mesh
+    buffer = depth_buffer(x, faces)
+    sv, sf = buffer.range_mesh(RANGE_JUMP * buffer.step)
     ev = evaluate(trimesh.Trimesh(sv, sf, process=False), target, allow_mismatch=True)
+    seen = visible_area(x, faces, buffer)
     if sides is not None:
         flips, stars = sides.flips(x), len(sides.rings)
     else:
         flips, stars = result.report.star_flips, result.report.stars
-    p = result.flat[faces]
-    d1, d2 = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]
-    area = 0.5 * np.abs(d1[:, 0] * d2[:, 1] - d1[:, 1] * d2[:, 0])
+    p = x[faces]
+    area = 0.5 * np.linalg.norm(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0]), axis=1)
     model = result.model
     compressed = compressed_fraction(model, x) if model is not None else float("nan")
     return (
@@ -400,7 +403,7 @@ def predict(
             resolution=resolution,
             converged=bool(result.report.converged),
             membrane_compressed_fraction=compressed,
-            visible_fraction=float(area[seen].sum() / area.sum()),
+            visible_fraction=float(seen.sum() / area.sum()),
         ),
         ev,
     )
@@ -595,11 +598,10 @@ def optimize(
     weights = adj.barycentric_map(model.mesh.vertices, centre, info.faces)
     fmap = adj.FlatMap(model.mesh.vertices.copy(), p0, linear, weights)
     x = np.asarray(start.vertices, dtype=np.float64)
-    seen = visible_faces(x, model.mesh.faces)
     objective = ShapeObjective(
         np.asarray(target.vertices),
         np.asarray(target.faces),
-        _vertex_weights(model, seen),
+        _vertex_weights(model, x),
         ev.registration.pose,
     )
     edges_cp = info.edges
@@ -651,8 +653,7 @@ def optimize(
                 break
             if it > 1 and opts.refresh > 0 and (it - 1) % opts.refresh == 0:
                 # a new visible side: a new (smooth) objective, the memory restarts
-                seen = visible_faces(x, model.mesh.faces)
-                objective.set_weights(_vertex_weights(model, seen))
+                objective.set_weights(_vertex_weights(model, x))
                 again = problem.evaluate(p, x)
                 if again is None:
                     stopped = "no descent"

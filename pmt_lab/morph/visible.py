@@ -13,6 +13,7 @@ predicted deviation and the inverse design's objective score, as a scan would.
 from __future__ import annotations
 
 import logging
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -48,35 +49,96 @@ def _basis(view: FloatArray) -> FloatArray:
     return np.stack([u, v, view])
 
 
-def visible_faces(
+@dataclass
+class DepthBuffer:
+    """First surface along each ray of a grid (``owner`` −1 where no surface is).
+
+    Attributes
+    ----------
+    depth : (nu * nv,) float
+        Height of the first hit along the view direction, mm (−inf: none).
+    owner : (nu * nv,) int
+        Triangle hit first.
+    basis : (3, 3) float
+        Rows ``u, v, view``.
+    origin : (2,) float
+        ``u, v`` of ray (0, 0), mm.
+    shape
+        Rays along ``u`` and ``v``.
+    step
+        Ray spacing, mm.
+    """
+
+    depth: FloatArray
+    owner: IntArray
+    basis: FloatArray
+    origin: FloatArray
+    shape: tuple[int, int]
+    step: float
+
+    def points(self) -> FloatArray:
+        """The hit points (k, 3), mm, in the film's frame (row-major over the grid)."""
+        nu, nv = self.shape
+        hit = np.flatnonzero(self.owner >= 0)
+        i, j = hit // nv, hit % nv
+        uvw = np.column_stack(
+            [self.origin[0] + i * self.step, self.origin[1] + j * self.step, self.depth[hit]]
+        )
+        return np.asarray(uvw @ self.basis)
+
+    def range_mesh(self, max_jump: float) -> tuple[FloatArray, IntArray]:
+        """The hits as a range-image mesh, as a scanner returns one: neighbouring hits
+        joined into triangles unless their depths jump by more than ``max_jump`` mm."""
+        nu, nv = self.shape
+        index = np.full(nu * nv, -1, dtype=np.int64)
+        hit = np.flatnonzero(self.owner >= 0)
+        index[hit] = np.arange(len(hit))
+        grid = index.reshape(nu, nv)
+        depth = self.depth.reshape(nu, nv)
+        a, b = grid[:-1, :-1], grid[1:, :-1]
+        c, d = grid[:-1, 1:], grid[1:, 1:]
+        za, zb, zc, zd = depth[:-1, :-1], depth[1:, :-1], depth[:-1, 1:], depth[1:, 1:]
+        tris = []
+        for (p, zp), (q, zq), (r, zr) in (((a, za), (b, zb), (d, zd)), ((a, za), (d, zd), (c, zc))):
+            ok = (p >= 0) & (q >= 0) & (r >= 0)
+            with np.errstate(invalid="ignore"):
+                ok &= (np.abs(zp - zq) <= max_jump) & (np.abs(zq - zr) <= max_jump)
+                ok &= np.abs(zp - zr) <= max_jump
+            tris.append(np.column_stack([p[ok], q[ok], r[ok]]))
+        return self.points(), np.vstack(tris).astype(np.int64)
+
+
+def depth_buffer(
     vertices: FloatArray,
     faces: IntArray,
     view: FloatArray | None = None,
     spacing: float | None = None,
-    tolerance: float | None = None,
-) -> NDArray[np.bool_]:
-    """Triangles a scanner looking along ``−view`` sees, shape (m,).
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-        Dried shape, mm.
-    faces : (m, 3) int
-    view : (3,) float, optional
-        Direction toward the scanner (default: :func:`view_direction`).
-    spacing
-        Ray spacing, mm (default: the mean edge over :data:`RAYS_PER_EDGE`).
-    tolerance
-        Depth tolerance of the centroid test, mm (default: a fifth of the mean edge).
-    """
+) -> DepthBuffer:
+    """Cast the grid of rays along ``−view`` (default :func:`view_direction`); the
+    spacing defaults to the mean edge over :data:`RAYS_PER_EDGE`."""
     x = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     d = view_direction(x, f) if view is None else np.asarray(view, float) / np.linalg.norm(view)
-    uvw = x @ _basis(d).T
+    basis = _basis(d)
+    uvw = x @ basis.T
     tri = uvw[f]
     edge = float(np.mean(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2)))
     step = spacing if spacing is not None else edge / RAYS_PER_EDGE
-    tol = tolerance if tolerance is not None else 0.2 * edge
+    depth, owner, lo_uv, shape, step = _cast(uvw, f, step)
+    return DepthBuffer(depth, owner, basis, lo_uv, shape, step)
+
+
+def visible_area(vertices: FloatArray, faces: IntArray, buffer: DepthBuffer) -> FloatArray:
+    """Projected area of each triangle a scanner sees (its rays × spacing²), mm², (m,)."""
+    owned = buffer.owner[buffer.owner >= 0]
+    count = np.bincount(owned, minlength=len(faces)).astype(np.float64)
+    return np.asarray(count * buffer.step**2)
+
+
+def _cast(
+    uvw: FloatArray, f: IntArray, step: float
+) -> tuple[FloatArray, IntArray, FloatArray, tuple[int, int], float]:
+    tri = uvw[f]
     lo_uv = uvw[:, :2].min(axis=0)
     shape = np.floor((uvw[:, :2].max(axis=0) - lo_uv) / step).astype(np.int64) + 1
     while int(shape[0]) * int(shape[1]) > MAX_RAYS:
@@ -133,14 +195,52 @@ def visible_faces(
         nearer = w > depth[pix]
         depth[pix[nearer]] = w[nearer]
         owner[pix[nearer]] = fw[nearer]
+    return depth, owner, lo_uv, (nu, nv), step
+
+
+def visible_faces(
+    vertices: FloatArray,
+    faces: IntArray,
+    view: FloatArray | None = None,
+    spacing: float | None = None,
+    tolerance: float | None = None,
+    buffer: DepthBuffer | None = None,
+) -> NDArray[np.bool_]:
+    """Triangles a scanner looking along ``−view`` sees at all, shape (m,): the first
+    surface of some ray, or with its centroid within ``tolerance`` (mm, default a fifth
+    of the mean edge) of the buffer. A near-vertical tuck wall can own a few rays at
+    a surface polygon's edge: weigh by :func:`visible_area`, not by this flag.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Dried shape, mm.
+    faces : (m, 3) int
+    view : (3,) float, optional
+        Direction toward the scanner (default: :func:`view_direction`).
+    spacing
+        Ray spacing, mm (default: the mean edge over :data:`RAYS_PER_EDGE`).
+    tolerance
+        Depth tolerance of the centroid test, mm.
+    buffer
+        A buffer already cast for these positions (else one is cast).
+    """
+    x = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    buf = buffer if buffer is not None else depth_buffer(x, f, view, spacing)
+    uvw = x @ buf.basis.T
+    tri = uvw[f]
+    edge = float(np.mean(np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2)))
+    tol = tolerance if tolerance is not None else 0.2 * edge
+    nu, nv = buf.shape
     seen = np.zeros(len(f), dtype=bool)
-    seen[owner[owner >= 0]] = True
+    seen[buf.owner[buf.owner >= 0]] = True
     # centroids within the tolerance of the buffer at their ray (thin strips)
     cen = tri.mean(axis=1)
-    ci = np.clip(np.rint((cen[:, 0] - lo_uv[0]) / step).astype(np.int64), 0, nu - 1)
-    cj = np.clip(np.rint((cen[:, 1] - lo_uv[1]) / step).astype(np.int64), 0, nv - 1)
-    buffer = depth[ci * nv + cj]
-    seen |= np.isfinite(buffer) & (cen[:, 2] >= buffer - tol)
+    ci = np.clip(np.rint((cen[:, 0] - buf.origin[0]) / buf.step).astype(np.int64), 0, nu - 1)
+    cj = np.clip(np.rint((cen[:, 1] - buf.origin[1]) / buf.step).astype(np.int64), 0, nv - 1)
+    level = buf.depth[ci * nv + cj]
+    seen |= np.isfinite(level) & (cen[:, 2] >= level - tol)
     logger.debug("visible side: %d of %d triangles (%d × %d rays)", int(seen.sum()), len(f), nu, nv)
     return seen
 

@@ -19,7 +19,7 @@ from pmt_lab.morph.material import MaterialModel
 from pmt_lab.morph.mesh import conforming_mesh, polyline_rods
 from pmt_lab.morph.objective import ShapeObjective, _rotation
 from pmt_lab.morph.solver import FilmModel, SolverOptions, solve
-from pmt_lab.morph.visible import visible_faces
+from pmt_lab.morph.visible import depth_buffer, visible_area, visible_faces
 
 
 def _film(radius: float = 6.0, edge: float = 1.6, material: Any = None) -> FilmModel:
@@ -168,6 +168,13 @@ def test_the_visible_side_hides_a_fin_under_the_surface() -> None:
     # seen from below it is the other way round
     seen_below = visible_faces(v, f, view=np.array([0.0, 0.0, -1.0]))
     assert seen_below[2] and seen_below[3]
+    # what the scanner sees: the top's projected area, the fin none; a range mesh on top
+    buffer = depth_buffer(v, f, view=np.array([0.0, 0.0, 1.0]), spacing=0.1)
+    area = visible_area(v, f, buffer)
+    assert area[:2].sum() == pytest.approx(16.0, rel=0.06) and area[2:].sum() == 0.0
+    points, tris = buffer.range_mesh(0.3)
+    np.testing.assert_allclose(points[:, 2], 1.0)
+    assert len(tris) > 2000
 
 
 def test_taylor_remainder_of_the_reduced_objective_falls_at_second_order() -> None:
