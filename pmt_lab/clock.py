@@ -90,18 +90,24 @@ class ScaledClock:
         Clock seconds per wall second, > 0.
     start
         The UTC datetime the clock reads at construction (default: now).
+    base
+        The monotonic time (s) it reads at construction: a simulated station restarted
+        goes on from its last checkpoint instead of from 0.
     """
 
     #: Longest wall-time nap of a sleeper (s), so that a speed change takes effect soon.
     _NAP = 0.25
 
-    def __init__(self, speed: float, start: dt.datetime | None = None) -> None:
+    def __init__(
+        self, speed: float, start: dt.datetime | None = None, *, base: float = 0.0
+    ) -> None:
         if not speed > 0:
             raise ValueError(f"speed = {speed!r}: must be > 0")
         self.speed = speed
         self._origin = time.monotonic()
-        self._base = 0.0
-        self._start = start if start is not None else dt.datetime.now(dt.UTC)
+        self._base = float(base)
+        start = start if start is not None else dt.datetime.now(dt.UTC)
+        self._start = start - dt.timedelta(seconds=self._base)
 
     def set_speed(self, speed: float) -> None:
         """Change the speed from now on, keeping the clock's time continuous."""

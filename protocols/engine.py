@@ -203,6 +203,11 @@ class StepContext:
         """The step's checkpointed data (restored on resume)."""
         return self.state.data
 
+    def data_of(self, step: str) -> dict[str, Any]:
+        """Another step's checkpointed data (read only: an earlier step's readings)."""
+        state = self._run.state.steps.get(step)
+        return dict(state.data) if state is not None else {}
+
     async def checkpoint(self, **updates: Any) -> None:
         """Update the step's data and persist it."""
         self.state.data.update(updates)
@@ -367,6 +372,15 @@ class StepContext:
             events=[EventRecord("uv.interrupted", payload, self.step.name)],
             measurements=[reading] if reading is not None else None,
         )
+
+    @contextlib.asynccontextmanager
+    async def busy(self, label: str) -> AsyncIterator[None]:
+        """Work the run waits on (an evaluation, a slow device): listeners show it."""
+        self._run.emit("busy", self.step.name, label=label)
+        try:
+            yield
+        finally:
+            self._run.emit("busy", self.step.name, label="")
 
     @contextlib.asynccontextmanager
     async def no_pause(self, why: str) -> AsyncIterator[None]:

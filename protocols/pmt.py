@@ -96,6 +96,33 @@ def _devices(ctx: StepContext) -> PMTDevices:
     return ctx.devices  # type: ignore[return-value]
 
 
+#: The coupons as the technician knows them.
+REGION_WORDS = {
+    "irr": "irradiated coupon (rods)",
+    "non": "unexposed coupon (membrane)",
+}
+
+#: Plausible ratios of a length to the same coupon's earlier length: (earlier step,
+#: {region: (low, high)}, what the ratio is). Around the paper's Table 2 (swelling 1.70;
+#: shrinkage 0.963 irradiated, 0.644 unexposed), wide enough for specimen scatter and
+#: another formulation; outside, the reading is kept only with a reason.
+PLAUSIBLE_RATIOS: dict[str, tuple[str, dict[str, tuple[float, float]], str]] = {
+    "measure_swollen": (
+        "measure_initial",
+        {"irr": (1.3, 2.1), "non": (1.3, 2.1)},
+        "the swelling ratio (swollen / initial)",
+    ),
+    "measure_dried": (
+        "measure_swollen",
+        {"irr": (0.88, 1.03), "non": (0.5, 0.8)},
+        "the shrinkage ratio (dried / swollen)",
+    ),
+}
+
+#: Longest the LCD may be confirmed dark after the planned exposure without a reason, s:
+#: the printer exposes the job's stored time, the rest is the technician's confirmation.
+EXPOSURE_CONFIRM_SLACK = 10.0
+
 #: Plausible ranges of hand measurements (mm).
 LENGTH_RANGE = (5.0, 100.0)
 THICKNESS_RANGE = (0.05, 5.0)
@@ -119,17 +146,71 @@ class MeasureStep(Step):
         self.prompt = prompt
 
     async def run(self, ctx: StepContext) -> None:
-        """Ask for each reading not yet recorded."""
+        """Ask for each reading not yet recorded; an implausible one needs a reason."""
         done: list[str] = list(ctx.data.get("done", []))
+        values: dict[str, float] = dict(ctx.data.get("values", {}))
         for quantity, region in self.readings:
             key = f"measure/{self.name}/{quantity}/{region}"
             if key in done:
                 continue
             low, high = THICKNESS_RANGE if quantity == "thickness" else LENGTH_RANGE
-            text = f"{self.prompt}: {quantity} of the {region} coupon (mm)"
+            text = f"{self.prompt}: {quantity} of the {REGION_WORDS.get(region, region)}, in mm"
             request = MeasurementRequest(key, text, quantity, "mm", low, high, region)
-            await ctx.measure(request, self.table1_step, done=[*done, key])
+            while True:
+                value = await ctx.ask(ctx.operator.measure(request), request)
+                warning = self.implausible(ctx, quantity, region, value)
+                if warning is None:
+                    reason = ""
+                    break
+                choice = await ctx.choose(
+                    f"{key}/check",
+                    f"{warning}. Keep {value:g} mm (give a reason), or measure again?",
+                    ("keep it, with a reason", "measure again"),
+                )
+                if choice == "keep it, with a reason":
+                    reason = await ctx.enter_text(
+                        f"{key}/reason", f"Why keep {value:g} mm? ({warning})"
+                    )
+                    break
+            values[key] = value
             done.append(key)
+            await ctx.record(
+                MeasurementRecord(
+                    self.table1_step,
+                    quantity,
+                    value,
+                    "mm",
+                    region,
+                    "manual",
+                    note=f"override: {reason}" if reason else "",
+                ),
+                kind="measurement",
+                done=list(done),
+                values=dict(values),
+            )
+            if reason:
+                await ctx.event(
+                    "measurement.override", key=key, value=value, warning=warning, reason=reason
+                )
+
+    def implausible(self, ctx: StepContext, quantity: str, region: str, value: float) -> str | None:
+        """Why ``value`` does not fit the same coupon's earlier reading, or ``None``."""
+        rule = PLAUSIBLE_RATIOS.get(self.name)
+        if rule is None or quantity != "length":
+            return None
+        reference_step, bounds, what = rule
+        earlier = ctx.data_of(reference_step).get("values", {})
+        before = earlier.get(f"measure/{reference_step}/length/{region}")
+        if not before or region not in bounds:
+            return None  # a run recorded before readings were kept: nothing to compare
+        ratio = value / float(before)
+        low, high = bounds[region]
+        if low <= ratio <= high:
+            return None
+        return (
+            f"{what} of the {REGION_WORDS.get(region, region)} would be {ratio:.3f} "
+            f"({value:g} / {float(before):g} mm); expected {low:g}–{high:g}"
+        )
 
 
 class SwellingStep(Step):
@@ -258,8 +339,25 @@ class ExposureStep(Step):
                 f"{p.exposure:g} s have passed. Confirm when the printer's LCD is dark.",
             )
         measured = ctx.clock.monotonic() - started
+        note = ""
+        if "measured_exposure" not in ctx.data and not (
+            p.exposure - 1.0 <= measured <= p.exposure + EXPOSURE_CONFIRM_SLACK
+        ):
+            # the printer exposes what the job says; a late "dark" is worth a word
+            reason = await ctx.enter_text(
+                "exposure/late",
+                f"The LCD was confirmed dark {measured:.1f} s after the start, "
+                f"{p.exposure:g} s planned (allowed up to {p.exposure + EXPOSURE_CONFIRM_SLACK:g}"
+                " s). What happened? (both times are kept)",
+            )
+            note = f"override: {reason}"
+            await ctx.event(
+                "exposure.flagged", planned=p.exposure, measured=round(measured, 3), reason=reason
+            )
         await ctx.record(
-            MeasurementRecord(4, "exposure", measured, "s", "irr", delivery_info["printer"]),
+            MeasurementRecord(
+                4, "exposure", measured, "s", "irr", delivery_info["printer"], note=note
+            ),
             kind="exposure.recorded",
             measured_exposure=measured,
         )
@@ -489,7 +587,8 @@ class ScanStep(Step):
             return
         path = str(ctx.data["scan_file"])
         try:
-            summary = await evaluator.evaluate_scan(path)
+            async with ctx.busy("evaluating the scan against the target"):
+                summary = await evaluator.evaluate_scan(path)
         except Exception:
             # not a mesh, not this film…: the retry asks for the file again, pre-filled
             ctx.data.pop("scan_file", None)

@@ -113,6 +113,35 @@ class ConfiguredCaliper:
             return await caliper.read()
 
 
+def continued_clock(db: Database, station: str, speed: float) -> ScaledClock:
+    """The simulated station's clock, going on from its newest run's last checkpoint.
+
+    A simulated bench has no wall clock of its own: restarted at 0 it would put a resumed
+    run's readings before its earlier ones (negative elapsed times, audit times going
+    backwards, a swelling "-64.7 h" old). Its time and wall time continue from the last
+    checkpoint of the station's most recently written run (none: from 0, now); the time
+    the program was closed does not pass on a simulated bench.
+    """
+    from sqlalchemy import select
+
+    from pmt_lab.db.models import Run
+
+    with db.read() as session:
+        row = session.scalars(
+            select(Run).where(Run.station == station).order_by(Run.updated_at.desc()).limit(1)
+        ).first()
+        state = dict(row.state or {}) if row is not None else {}
+    base = float(state.get("protocol_time") or 0.0)
+    wall = state.get("wall_time")
+    start = dt.datetime.fromisoformat(wall) if isinstance(wall, str) else None
+    if start is not None and start.tzinfo is None:
+        start = start.replace(tzinfo=dt.UTC)
+    if start is None or base <= 0:
+        return ScaledClock(speed)
+    logger.info("simulated clock goes on from %.0f s (%s)", base, start.isoformat())
+    return ScaledClock(speed, start, base=base)
+
+
 def build_context(
     settings: Settings, db: Database, operator: str, *, simulated: bool, speed: float
 ) -> Any:
@@ -128,7 +157,7 @@ def build_context(
         return StationEvaluator(db, sample_id, target, actor)
 
     if simulated:
-        clock = ScaledClock(speed)
+        clock = continued_clock(db, name, speed)
 
         def open_sim() -> contextlib.AbstractAsyncContextManager[Station]:
             return simulated_station(settings, clock)

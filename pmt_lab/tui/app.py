@@ -13,6 +13,7 @@ import asyncio
 import datetime as dt
 import io
 import logging
+import time
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -110,6 +111,7 @@ class PmtLabApp(App[None]):
         Binding("f8", "abort_run", "Abort run", show=False, priority=True),
         Binding("f", "fast_forward", "Speed", show=False),
         Binding("ctrl+t", "toggle_dark", "Theme", show=False),
+        Binding("f1", "help", "Help (every key)", show=False),
         Binding("q", "request_quit", "Quit"),
         Binding("ctrl+q", "request_quit", "Quit", show=False, priority=True),
     ]
@@ -546,6 +548,8 @@ class PmtLabApp(App[None]):
     def on_engine_update(self, message: EngineUpdate) -> None:
         before = self.model.uv
         self.model.apply(message.event)
+        if message.event.kind == "busy":
+            self.set_busy(self.model.busy)
         if message.event.kind == "pause.requested" and message.event.payload.get("uv"):
             self.notify(
                 f"Pausing now: {message.event.payload['uv']} is cut short, the UV source "
@@ -571,8 +575,9 @@ class PmtLabApp(App[None]):
         self.model.message = message.message
         self.run_revision += 1
         self.data_revision += 1
+        result = f" — {self.model.result}" if self.model.result else ""
         self.notify(
-            f"run {message.run_id} {message.status} {message.message}",
+            f"run {message.run_id} {message.status} {message.message}{result}",
             severity="information" if message.status == "completed" else "warning",
         )
         if self.model.printer_uv:
@@ -594,6 +599,13 @@ class PmtLabApp(App[None]):
         if answer:
             self.model.printer_uv = False
             self.uv = self.model.uv
+
+    def set_busy(self, label: str) -> None:
+        """Name the work the run waits on (empty: none); the Run screen shows it once it
+        has taken longer than half a second."""
+        self.model.busy = label
+        self.model.busy_since = time.monotonic() if label else None
+        self.run_revision += 1
 
     def prompt_shown(self, key: str) -> None:
         """The operator showed a dialog (the Run screen names the pending request)."""
@@ -675,6 +687,24 @@ class PmtLabApp(App[None]):
         station = self.station
         speed = getattr(station.clock, "speed", None) if station is not None else None
         return f"×{speed:g}" if isinstance(speed, int | float) and speed != 1 else ""
+
+    def mode_keys(self) -> tuple[tuple[str, str, str], ...]:
+        """(key, mode, label) of every screen."""
+        return MODE_KEYS
+
+    def action_help(self) -> None:
+        """F1: every key of the app, by where it works."""
+        from pmt_lab.tui.help import HelpScreen, key_table
+
+        if not isinstance(self.screen, HelpScreen):
+            self.push_screen(HelpScreen(key_table(self)))
+
+    def get_system_commands(self, screen: Any) -> Any:
+        """Textual's own commands, then the app's actions (new run, pause, resume, …)."""
+        from pmt_lab.tui.help import app_commands
+
+        yield from super().get_system_commands(screen)
+        yield from app_commands(self)
 
     def action_toggle_dark(self) -> None:
         """Switch between the dark and light themes."""

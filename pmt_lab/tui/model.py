@@ -14,6 +14,24 @@ from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
 
 logger = logging.getLogger(__name__)
 
+
+def nominal_durations(params: object) -> dict[str, float]:
+    """The PMT protocol's timed steps and their nominal time in s (swelling: its minimum;
+    drying to constant mass: its longest); empty for parameters of another protocol."""
+    names = {
+        "swelling": "swelling_min",
+        "exposure": "exposure",
+        "wash": "wash",
+        "drying": "drying",
+        "postcure": "postcure",
+    }
+    return {
+        step: float(getattr(params, field_name))
+        for step, field_name in names.items()
+        if isinstance(getattr(params, field_name, None), int | float)
+    }
+
+
 #: How each engine event changes a step's state on screen.
 _STEP_STATE = {
     "step.started": "running",
@@ -61,6 +79,16 @@ class RunModel:
     printer_uv: bool = False
     lamp_uv: bool = False
     log: list[str] = field(default_factory=list)
+    busy: str = ""
+    """What the run (or the simulated bench) is working on now, empty when nothing."""
+    busy_since: float | None = None
+    """Wall time (``time.monotonic``) the work began (the app sets it)."""
+    nominal: dict[str, float] = field(default_factory=dict)
+    """Timed steps' nominal durations in s (swelling: its minimum), from the parameters."""
+    started: dict[str, float] = field(default_factory=dict)
+    """Protocol time each step's current attempt started."""
+    result: str = ""
+    """The run's result once the scan is evaluated (mean and max deviation)."""
 
     @classmethod
     def of(cls, run: ProtocolRun, sample: str) -> RunModel:
@@ -72,7 +100,31 @@ class RunModel:
             model.states[name] = state.status if state is not None else "pending"
             model.attempts[name] = state.attempts if state is not None else 0
         model.protocol_time = run.state.protocol_time
+        model.nominal = nominal_durations(run.params)
+        for name, state in run.state.steps.items():
+            if state.started_at is not None:
+                model.started[name] = state.started_at
         return model
+
+    def time_left(self) -> float:
+        """Protocol time (s) the timed steps still need: the current one's countdown (the
+        swelling's minimum, for the swelling) and every pending timed step in full.
+        Prompts and weighings come on top."""
+        left = 0.0
+        for name, _, _ in self.steps:
+            state = self.states.get(name, "pending")
+            if state == "done" or name not in self.nominal:
+                continue
+            total = self.nominal[name]
+            if state == "pending":
+                left += total
+                continue
+            since = self.protocol_time - self.started.get(name, self.protocol_time)
+            part = max(0.0, total - since) if name == "swelling" else total
+            if self.progress is not None and self.progress.step == name and name != "swelling":
+                part = max(0.0, self.progress.total - self.progress.done)
+            left += part
+        return left
 
     @property
     def uv(self) -> str:
@@ -91,7 +143,12 @@ class RunModel:
         if kind in _STEP_STATE and step is not None:
             self.states[step] = _STEP_STATE[kind]
             self.current = step
+            if kind in ("step.started", "step.resumed") and step not in self.started:
+                self.started[step] = event.protocol_time
+            if kind == "step.repeat":
+                self.started.pop(step, None)
             if kind == "step.started":
+                self.started[step] = event.protocol_time
                 self.attempts[step] = int(payload.get("attempt", 1))
                 self.progress = None
                 self.masses = []
@@ -132,6 +189,13 @@ class RunModel:
             self.lamp_uv = True
         elif kind in ("lamp.off", "devices.safe"):
             self.lamp_uv = False
+        elif kind == "busy":
+            self.busy = str(payload.get("label", ""))
+        elif kind == "scan.evaluated" and payload.get("mean_deviation_pct") is not None:
+            mean, peak = payload["mean_deviation_pct"], payload.get("max_deviation_pct")
+            self.result = f"mean deviation {float(mean):.2f} %" + (
+                f", max {float(peak):.2f} %" if peak is not None else ""
+            )
         elif kind == "uv.interrupted":
             if payload.get("lamp_off_verified"):
                 self.lamp_uv = False

@@ -112,7 +112,11 @@ class TuiOperator:
         hazard = request.key.startswith(("exposure/", "postcure/"))
         await self._ask(request.key, ConfirmDialog(request, hazard=hazard))
         if self.hands is not None:
-            await self.hands.confirmed(request)
+            self.app.set_busy(f"the simulated bench acts out {request.key}")
+            try:
+                await self.hands.confirmed(request)
+            finally:
+                self.app.set_busy("")
 
     async def acknowledge(self, request: Warning_) -> None:
         """Show the warning until it is acknowledged."""
@@ -140,7 +144,13 @@ class TuiOperator:
 
     async def enter_text(self, request: TextRequest) -> str:
         """Ask for a short text; a simulated bench may offer one (its scan's path)."""
-        offered = await self.hands.suggested_text(request) if self.hands is not None else None
+        offered = None
+        if self.hands is not None:
+            self.app.set_busy("the simulated bench prepares the answer (scanning the film)")
+            try:
+                offered = await self.hands.suggested_text(request)
+            finally:
+                self.app.set_busy("")
         value = request.value or offered or ""  # a path that failed is kept to be corrected
         dialog = (
             FileDialog(request, value) if request.kind == "file" else TextDialog(request, value)

@@ -34,6 +34,7 @@ WATCH_ACTIONS = frozenset(
         "request_quit",
         "quit",
         "toggle_dark",
+        "help",
         "pick_sample",
         "pick_batch",
         "search",

@@ -14,7 +14,7 @@ from textual.widgets import DirectoryTree, Input
 from pmt_lab.db.models import Event, Run
 from pmt_lab.tui.app import PmtLabApp
 from pmt_lab.tui.dialogs import ChoiceDialog, FileDialog, FormDialog, PickDialog
-from tests.tui.test_run import dialog, type_text, wait_for
+from tests.tui.test_run import accept_parameters, dialog, type_text, wait_for
 from tests.tui.test_uv_safety import lamp_lit, seed_run, time_held, to_lamp_on
 
 
@@ -42,6 +42,7 @@ async def test_a_sample_without_a_design_needs_the_calibration_pattern_chosen(
                 assert app.active_run is None  # nothing started, nothing swells for 12 h
             else:
                 await pilot.press("down", "enter")  # the calibration pattern
+                await accept_parameters(pilot, app)
         await wait_for(pilot, lambda: app.active_run is not None, "the run")
         run_id = app.model.run_id
         await wait_for(pilot, lambda: dialog(app) is not None, "the first prompt")

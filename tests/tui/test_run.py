@@ -14,6 +14,7 @@ from pmt_lab.tui.app import PmtLabApp
 from pmt_lab.tui.dialogs import (
     ChoiceDialog,
     ConfirmDialog,
+    FormDialog,
     MeasureDialog,
     PickDialog,
     TextDialog,
@@ -22,14 +23,19 @@ from pmt_lab.tui.dialogs import (
 from pmt_lab.tui.messages import HazardChanged
 
 #: What the technician reads off the caliper (mm) at each measuring step.
-LENGTHS = {
+LENGTHS: dict[str, float | dict[str, float]] = {
     "measure_initial": 20.0,
-    "measure_swollen": 24.4,
-    "sandwich": 24.3,
-    "measure_exposed": 23.9,
-    "measure_washed": 22.1,
-    "measure_dried": 19.6,
+    "measure_swollen": 34.0,
+    "sandwich": 33.9,
+    "measure_exposed": 33.6,
+    "measure_washed": 31.0,
+    "measure_dried": {"irr": 32.7, "non": 21.9},  # shrinkage 0.962 and 0.644
 }
+
+
+def length(step: str, region: str | None) -> float:
+    value = LENGTHS[step]
+    return value[region or "irr"] if isinstance(value, dict) else value
 
 
 async def wait_for(pilot: Any, condition: Any, what: str, limit: float = 20.0) -> None:
@@ -45,6 +51,12 @@ async def wait_for(pilot: Any, condition: Any, what: str, limit: float = 20.0) -
 def dialog(app: PmtLabApp) -> Any:
     screen = app.screen
     return screen if getattr(screen, "key", "") else None
+
+
+async def accept_parameters(pilot: Any, app: PmtLabApp) -> None:
+    """New run's parameter form: take what it offers."""
+    await wait_for(pilot, lambda: isinstance(app.screen, FormDialog), "the run parameters")
+    await pilot.press("enter")
 
 
 async def type_text(pilot: Any, text: str) -> None:
@@ -64,6 +76,7 @@ async def test_whole_protocol_through_the_tui(app: PmtLabApp, bench: Any) -> Non
         await pilot.press("n")
         await wait_for(pilot, lambda: isinstance(app.screen, PickDialog), "the sample list")
         await pilot.press("enter")  # PF-01-01, the one with the dome design
+        await accept_parameters(pilot, app)
         await wait_for(pilot, lambda: app.active_run is not None, "the run")
         refused = paused = False
         seen: list[str] = []
@@ -77,7 +90,9 @@ async def test_whole_protocol_through_the_tui(app: PmtLabApp, bench: Any) -> Non
             seen.append(d.key)
             if isinstance(d, MeasureDialog):
                 step = d.key.split("/")[1]
-                value = 0.48 if d.request.quantity == "thickness" else LENGTHS[step]
+                value = (
+                    0.48 if d.request.quantity == "thickness" else length(step, d.request.region)
+                )
                 if not refused:
                     await type_text(pilot, "250")  # out of range: refused, dialog stays
                     await pilot.press("enter")
@@ -123,6 +138,7 @@ async def test_whole_protocol_through_the_tui(app: PmtLabApp, bench: Any) -> Non
         await pilot.press("n")
         await wait_for(pilot, lambda: isinstance(app.screen, PickDialog), "the sample list")
         await pilot.press("enter")
+        await accept_parameters(pilot, app)
         await wait_for(pilot, lambda: dialog(app) is not None, "the first prompt")
         assert isinstance(dialog(app), MeasureDialog)
         await pilot.press("f8")
@@ -161,6 +177,7 @@ async def test_closing_the_tui_stops_the_run_resumably(app: PmtLabApp, bench: An
         await pilot.press("n")
         await wait_for(pilot, lambda: isinstance(app.screen, PickDialog), "the sample list")
         await pilot.press("enter")
+        await accept_parameters(pilot, app)
         await wait_for(pilot, lambda: dialog(app) is not None, "the first prompt")
         run_id = app.model.run_id
         await app.close_station()
@@ -181,6 +198,7 @@ async def test_an_app_ended_from_outside_stops_the_run_resumably(
         await pilot.press("n")
         await wait_for(pilot, lambda: isinstance(app.screen, PickDialog), "the sample list")
         await pilot.press("enter")
+        await accept_parameters(pilot, app)
         await wait_for(pilot, lambda: dialog(app) is not None, "the first prompt")
         run_id = app.model.run_id
         app.exit()

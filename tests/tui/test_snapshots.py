@@ -18,7 +18,7 @@ from textual.widgets import Input
 
 from pmt_lab.protocols.pmt import PMT_PROTOCOL
 from pmt_lab.tui.app import PmtLabApp
-from pmt_lab.tui.model import Progress, RunModel
+from pmt_lab.tui.model import Progress, RunModel, nominal_durations
 from tests.tui.conftest import FAST
 
 SIZES = [(80, 24), (120, 40)]
@@ -108,6 +108,7 @@ def test_run_screen_during_the_exposure(snap_compare: Any, snap_app: PmtLabApp, 
         for s in steps:
             model.states.setdefault(s.name, "pending")
         model.current = "exposure"
+        model.nominal = nominal_durations(FAST)
         model.protocol_time = 72016.0 + 62.0
         model.progress = Progress("exposure", "exposure", 62.0, 85.0)
         model.masses = [1.021, 1.104, 1.151, 1.166, 1.169]

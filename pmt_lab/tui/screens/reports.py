@@ -42,14 +42,25 @@ def compute_tables(db: object, batch: str | None) -> tuple[str, str, str, str]:
 
 
 def export_tables(folder: str, batch: str | None, csv1: str, csv2: str) -> list[Path]:
-    """Write ``table1[-BATCH].csv`` and ``table2[-BATCH].csv`` into ``folder``."""
+    """Write ``table1[-BATCH].csv`` and ``table2[-BATCH].csv`` into ``folder``; an earlier
+    export is never overwritten: the new pair takes the next free ``-2``, ``-3``… name."""
     out = Path(folder).expanduser()
     out.mkdir(parents=True, exist_ok=True)
     suffix = f"-{batch}" if batch else ""
-    paths = [out / f"table1{suffix}.csv", out / f"table2{suffix}.csv"]
-    paths[0].write_text(csv1, encoding="utf-8")
-    paths[1].write_text(csv2, encoding="utf-8")
-    return paths
+    for n in range(1, 10_000):
+        tail = suffix if n == 1 else f"{suffix}-{n}"
+        paths = [out / f"table1{tail}.csv", out / f"table2{tail}.csv"]
+        try:
+            with paths[0].open("x", encoding="utf-8") as first:
+                first.write(csv1)
+        except FileExistsError:
+            continue
+        if paths[1].exists():
+            paths[0].unlink()
+            continue
+        paths[1].write_text(csv2, encoding="utf-8")
+        return paths
+    raise OSError(f"no free export name in {out}")
 
 
 class ReportsScreen(PmtScreen):

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import asyncio
 import logging
+import time
 from typing import ClassVar
 
 from sqlalchemy import select
@@ -20,12 +21,16 @@ from textual.widgets import DataTable, Sparkline, Static
 
 from pmt_lab.db.models import Run, Sample
 from pmt_lab.protocols.recorder import FINISHED
-from pmt_lab.tui.dialogs import PickDialog
+from pmt_lab.tui.dialogs import FormDialog, PickDialog
+from pmt_lab.tui.run_params import form_fields, parse
 from pmt_lab.tui.screens.base import PmtScreen
 from pmt_lab.tui.widgets import Countdown
 from pmt_lab.tui.widgets.countdown import format_seconds
 
 logger = logging.getLogger(__name__)
+
+#: s of work after which the Run screen names what the run is busy with.
+BUSY_AFTER = 0.5
 
 STATE_MARKS = {
     "pending": "·",
@@ -65,6 +70,9 @@ class RunScreen(PmtScreen):
                 yield Static("", id="step-title")
                 yield Static("", id="step-prompt")
                 yield Countdown(id="countdown")
+                yield Static("", id="protocol-left")
+                yield Static("", id="busy")
+                yield Static("", id="result")
                 yield Static("", id="reading")
                 yield Sparkline([], id="mass-curve")
                 yield Static("", id="constancy")
@@ -75,6 +83,17 @@ class RunScreen(PmtScreen):
         table = self.query_one("#steps", DataTable)
         table.add_columns(" ", "step")
         self.watch(self.app, "run_revision", self._redraw)
+        self.set_interval(0.25, self._show_busy)
+
+    def _show_busy(self) -> None:
+        """Work taking longer than :data:`BUSY_AFTER` s is named, with its time so far."""
+        model = self.pmt.model
+        text = ""
+        if model.busy and model.busy_since is not None:
+            waited = time.monotonic() - model.busy_since
+            if waited > BUSY_AFTER:
+                text = f"[reverse] working [/reverse] {model.busy}… {waited:.0f} s"
+        self._set("#busy", text)
 
     def _set(self, selector: str, text: str) -> None:
         # Only what changed is updated: a countdown tick repaints two lines, not the screen.
@@ -138,6 +157,17 @@ class RunScreen(PmtScreen):
             spark.display = bool(model.masses)
         self._set("#constancy", f"mass constancy {model.constancy}" if model.constancy else "")
         self._set("#run-log", "\n".join(model.log[-3:]))
+        left = model.time_left() if model.run_id is not None else 0.0
+        self._set(
+            "#protocol-left",
+            f"whole protocol: {format_seconds(left)} of timed steps left (prompts extra)"
+            if model.run_id is not None and model.status not in FINISHED and left > 0
+            else "",
+        )
+        result = ""
+        if model.result:
+            result = f"[b]Result:[/b] {model.result}; the sample's report: Samples (3)"
+        self._set("#result", result)
 
     def action_pause(self) -> None:
         """Pause at the next pause point, or resume a paused run."""
@@ -212,4 +242,18 @@ class RunScreen(PmtScreen):
                 self.notify("no run started: attach a design on the Samples screen (3)")
                 return
             calibration = True
-        await self.pmt.start_run(sample_id, calibration=calibration)
+        base = self.pmt.context.params
+        answers = await self.app.push_screen_wait(
+            FormDialog(
+                "Run parameters",
+                "Check the run's parameters (Enter starts the run; Esc cancels).",
+                form_fields(base),
+                lambda a: r if isinstance(r := parse(a, base), str) else None,
+            )
+        )
+        if answers is None:
+            self.notify("no run started")
+            return
+        params = parse(answers, base)
+        assert not isinstance(params, str)
+        await self.pmt.start_run(sample_id, calibration=calibration, params=params)

@@ -41,6 +41,16 @@ class HazardBanner(Static):
         self.update(f"⚠  {text}  ⚠" if text else "")
 
 
+#: Tab names when the bar is narrow (the current screen keeps its full name).
+SHORT_TABS = {
+    "Station": "Stat",
+    "Samples": "Smpl",
+    "Measure": "Meas",
+    "Designs": "Dsgn",
+    "Reports": "Rept",
+}
+
+
 class StationBar(Widget):
     """One line: the screens (current one highlighted), then SIMULATED or REAL and the run."""
 
@@ -57,15 +67,24 @@ class StationBar(Widget):
         self.tabs = tabs
         self.current = current
 
-    def compose(self) -> ComposeResult:
+    def _tabs(self, short: bool) -> str:
         parts = []
         for key, label in self.tabs:
             if label == self.current:
                 parts.append(f"[b reverse]{key} {label}[/]")
             else:
-                parts.append(f"[b]{key}[/b] {label}")
-        yield Static(" " + " ".join(parts), id="bar-tabs")
+                shown = SHORT_TABS.get(label, label) if short else label
+                parts.append(f"[b]{key}[/b] {shown}")
+        return " " + " ".join(parts)
+
+    def compose(self) -> ComposeResult:
+        yield Static(self._tabs(short=False), id="bar-tabs")
         yield Static("", id="bar-kind")
+
+    def on_resize(self) -> None:
+        # at 80 columns the six tabs and "SIMULATED ×60 · run 3 RUNNING" do not fit:
+        # the other screens' names shorten so that every tab stays in view
+        self.query_one("#bar-tabs", Static).update(self._tabs(short=self.size.width < 100))
 
     def show(self, station: str, simulated: bool, speed: str, run: str) -> None:
         """Update the right-hand label (the tabs are fixed)."""
