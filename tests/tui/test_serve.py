@@ -178,10 +178,12 @@ def test_the_served_tui_in_headless_chromium(
     # the sample has no design: expose the printer's calibration pattern
     screen.wait_for("expose the calibration pattern")
     screen.type(ARROW_DOWN + ENTER)
+    screen.wait_for("Run parameters")  # the run's parameters, as offered
+    screen.type(ENTER)
     for answer, prompt in (
-        ("0.2", "thickness of the non coupon"),
-        ("20", "length of the irr coupon"),
-        ("20", "length of the non coupon"),
+        ("0.2", "thickness of the unexposed coupon"),
+        ("20", "length of the irradiated coupon"),
+        ("20", "length of the unexposed coupon"),
     ):
         screen.wait_for(prompt)
         screen.type(answer + ENTER)

@@ -17,7 +17,7 @@ from pmt_lab.protocols.recorder import EventRecord
 from pmt_lab.tui.app import PmtLabApp
 from pmt_lab.tui.dialogs import PickDialog
 from tests.tui.conftest import ACTOR, FAST, Bench
-from tests.tui.test_run import dialog, wait_for
+from tests.tui.test_run import accept_parameters, dialog, wait_for
 
 
 class _Safe:
@@ -154,6 +154,7 @@ async def test_the_controller_publishes_its_run_screen_for_watchers_and_dashboar
         await pilot.press("n")
         await wait_for(pilot, lambda: isinstance(app.screen, PickDialog), "the sample list")
         await pilot.press("enter")
+        await accept_parameters(pilot, app)
         await wait_for(
             pilot, lambda: getattr(dialog(app), "key", "").startswith("measure/"), "a prompt"
         )
@@ -168,7 +169,7 @@ async def test_the_controller_publishes_its_run_screen_for_watchers_and_dashboar
         assert live["run_id"] == app.model.run_id and live["sample"] == "PF-01-01"
         assert live["held_by"] == "ada (browser 10.0.0.7)" and live["simulated"] is True
         assert live["step"] == "measure_initial" and live["status"] == "running"
-        assert "thickness of the non coupon" in live["waiting_for"]
+        assert "thickness of the unexposed coupon" in live["waiting_for"]
         await app.close_station()
     lock.release()
     assert not published.exists()
