@@ -29,7 +29,8 @@ from pmt_lab.sweeps.store import PointCache
 
 logger = logging.getLogger(__name__)
 
-#: Folder in the data folder where each sweep leaves its summary (the TUI lists them).
+#: Folder beside the file store where each sweep leaves its summary (the TUI's Designs
+#: screen lists them, :mod:`pmt_lab.tui.sweeps`).
 SWEEPS_DIR = "sweeps"
 
 
@@ -155,7 +156,7 @@ def run_command(
     }
     _write_json(out / "sweep.json", summary)
     try:
-        _write_json(settings.database.data_dir / SWEEPS_DIR / f"{name}.json", summary)
+        _write_json(store.root.parent / SWEEPS_DIR / f"{name}.json", summary)
     except OSError as exc:  # the listing is a convenience; the results are written
         logger.warning("could not list the sweep in the data folder: %s", exc)
     progress(

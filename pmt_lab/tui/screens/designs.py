@@ -28,11 +28,13 @@ from pmt_lab import records
 from pmt_lab.db import Database
 from pmt_lab.db.models import Design
 from pmt_lab.db.repository import Actor, find_sample
+from pmt_lab.db.store import FileStore
 from pmt_lab.errors import BadInputError
 from pmt_lab.tui.design_worker import PERIMETERS, TARGETS, compute_design, compute_in_child
 from pmt_lab.tui.dialogs import FormDialog
 from pmt_lab.tui.messages import DesignDone
 from pmt_lab.tui.screens.base import PmtScreen
+from pmt_lab.tui.sweeps import SweepInfo, best_lines, best_pixels, list_sweeps
 from pmt_lab.tui.widgets import BitmapPreview
 
 logger = logging.getLogger(__name__)
@@ -144,11 +146,13 @@ class DesignsScreen(PmtScreen):
     def __init__(self) -> None:
         super().__init__()
         self._designs: dict[int, DesignInfo] = {}
+        self._sweeps: dict[str, SweepInfo] = {}
 
     def compose_body(self) -> ComposeResult:
         with Horizontal(id="designs-layout"):
             with Vertical(id="designs-left"):
                 yield DataTable(id="designs", cursor_type="row")
+                yield _sweeps_table()
                 yield Static("", id="design-detail")
             yield BitmapPreview(id="bitmap")
 
@@ -156,6 +160,9 @@ class DesignsScreen(PmtScreen):
         super().on_mount()
         self.query_one("#designs", DataTable).add_columns(
             "id", "target", "perimeter", "pattern mm", "pred. dev."
+        )
+        self.query_one("#sweeps", DataTable).add_columns(
+            "sweep", "points", "done", "failed", "best"
         )
         self.watch(self.app, "data_revision", self._reload)
 
@@ -169,6 +176,21 @@ class DesignsScreen(PmtScreen):
 
     @work(group="designs-load", exclusive=True, exit_on_error=False)
     async def _load(self) -> None:
+        self._sweeps = {s.name: s for s in await asyncio.to_thread(list_sweeps, self._store())}
+        sweeps = self.query_one("#sweeps", DataTable)
+        sweeps.clear()
+        for sweep in self._sweeps.values():
+            best = (sweep.best or {}).get("prediction", {}).get("mean_deviation_pct")
+            shown = f"{best:.2f} %" if best is not None else "-"
+            sweeps.add_row(
+                sweep.name,
+                str(sweep.points),
+                str(sweep.done),
+                str(sweep.failed),
+                shown,
+                key=sweep.name,
+            )
+        sweeps.display = bool(self._sweeps)  # no sweeps: the screen as before
         designs = await asyncio.to_thread(self._read_all)
         self._designs = {d.id: d for d in designs}
         table = self.query_one("#designs", DataTable)
@@ -187,6 +209,25 @@ class DesignsScreen(PmtScreen):
     def _highlighted(self, event: DataTable.RowHighlighted) -> None:
         if event.row_key.value is not None:
             self._show(int(event.row_key.value))
+
+    def _store(self) -> FileStore:
+        return self.pmt.context.db.store
+
+    @on(DataTable.RowHighlighted, "#sweeps")
+    @on(DataTable.RowSelected, "#sweeps")
+    def _sweep_highlighted(self, event: DataTable.RowHighlighted | DataTable.RowSelected) -> None:
+        if event.row_key.value is not None:
+            self._show_sweep(str(event.row_key.value))
+
+    @work(group="designs-show", exclusive=True, exit_on_error=False)
+    async def _show_sweep(self, name: str) -> None:
+        """The sweep's best point: its parameters, prediction and bitmap."""
+        info = self._sweeps.get(name)
+        if info is None:
+            return
+        self.query_one("#design-detail", Static).update("\n".join(best_lines(info)))
+        pixels = await asyncio.to_thread(best_pixels, self._store(), info)
+        self.query_one(BitmapPreview).show(pixels)
 
     @work(group="designs-show", exclusive=True, exit_on_error=False)
     async def _show(self, design_id: int) -> None:
@@ -272,6 +313,15 @@ class DesignsScreen(PmtScreen):
         size = message.summary.get("pattern_size_mm") or [0.0, 0.0]
         self.notify(f"design {message.design_id} stored: pattern {size[0]:.1f} × {size[1]:.1f} mm")
         self.pmt.data_revision += 1
+
+
+def _sweeps_table() -> DataTable[str]:
+    """The sweeps ``pmt-lab sweep`` ran (hidden until there is one)."""
+    table: DataTable[str] = DataTable(id="sweeps", cursor_type="row")
+    table.styles.height = "auto"
+    table.styles.max_height = 8
+    table.display = False
+    return table
 
 
 def _printer_profile(app: Any) -> str:
