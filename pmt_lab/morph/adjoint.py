@@ -409,6 +409,8 @@ class EquilibriumSolver:
         Newton settings of a warm re-solve (mm, N).
     linear_solver
         ``auto``, ``cholmod`` or ``superlu``.
+    max_move
+        Largest vertex move of one Newton step, in mean membrane edges.
     """
 
     def __init__(
@@ -418,7 +420,9 @@ class EquilibriumSolver:
         xtol: float = 1e-6,
         gtol: float = 1e-6,
         linear_solver: str = "auto",
+        max_move: float = 0.3,
     ) -> None:
+        self.max_move = max_move
         self.model = model
         asm = model.assembler
         self.system = SymmetricSystem(asm.indptr, asm.cols, backend=linear_solver)
@@ -436,7 +440,7 @@ class EquilibriumSolver:
                 self.max_iterations,
                 self.xtol,
                 self.gtol,
-                max_move=0.3 * membrane_edge(model.mesh),
+                max_move=self.max_move * membrane_edge(model.mesh),
                 system=self.system,
             )
             held = gauge_dofs(x)
