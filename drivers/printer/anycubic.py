@@ -533,6 +533,34 @@ def _finite(values: Sequence[object], part: str) -> list[float]:
     return out
 
 
+#: Range of each setting a printer could act on ((low, high], low itself allowed when the
+#: low end is 0): a header read as 1e38 s of exposure or −1 mm of layer height is a
+#: corrupt file, not a job (the PMT job: one 0.05 mm layer, 80–90 s).
+PLAUSIBLE_SETTINGS: dict[str, tuple[float, float]] = {
+    "exposure_time": (0.0, 3600.0),
+    "bottom_exposure_time": (0.0, 3600.0),
+    "bottom_layers": (0.0, 100000.0),
+    "layer_height": (0.0, 100.0),
+    "lift_height": (0.0, 1000.0),
+    "lift_speed": (0.0, 100000.0),
+    "retract_speed": (0.0, 100000.0),
+    "wait_before_cure": (0.0, 3600.0),
+}
+
+
+def check_plausible(settings: dict[str, float]) -> None:
+    """Raise :class:`PrinterFileError` (``HEADER`` or ``LAYERDEF``) for a setting outside
+    :data:`PLAUSIBLE_SETTINGS` (per-layer names end in the header's key)."""
+    for name, value in settings.items():
+        key = name.split()[-1]
+        low, high = PLAUSIBLE_SETTINGS[key]
+        if not (low <= value <= high) or (key == "layer_height" and name == key and value <= 0):
+            part = "LAYERDEF" if name.startswith("layer ") else "HEADER"
+            raise PrinterFileError(
+                f"{name} {value:g} is outside the plausible [{low:g}, {high:g}]", part
+            )
+
+
 def read_photon(data: bytes, *, validate_layers: bool = True) -> PhotonFile:
     """Parse a container.
 
@@ -739,6 +767,22 @@ def _read(data: bytes, validate_layers: bool) -> PhotonFile:
         warnings.append(f"{len(data) - end} bytes after the last layer's data")
     for warning in warnings:
         logger.warning("[printer] job file: %s", warning)
+    settings = {
+        "exposure_time": floats[2],
+        "bottom_exposure_time": floats[4],
+        "bottom_layers": floats[5],
+        "layer_height": floats[1],
+        "lift_height": floats[6],
+        "lift_speed": floats[7],
+        "retract_speed": floats[8],
+        "wait_before_cure": floats[3],
+    }
+    for i, layer in enumerate(layers):
+        settings[f"layer {i} exposure_time"] = layer.exposure_time
+        settings[f"layer {i} layer_height"] = layer.layer_height
+        settings[f"layer {i} lift_height"] = layer.lift_height
+        settings[f"layer {i} lift_speed"] = layer.lift_speed
+    check_plausible(settings)
 
     floats = header.floats
     return PhotonFile(

@@ -25,6 +25,7 @@ import trimesh
 from numpy.typing import NDArray
 
 from pmt_lab.errors import BadInputError
+from pmt_lab.evaluation import plausibility
 from pmt_lab.evaluation.chirality import Chirality, check_mirror
 from pmt_lab.evaluation.closest import Backend, TriangleIndex
 from pmt_lab.evaluation.deviation import DeviationStats, deviation_stats, signed_deviation
@@ -112,6 +113,9 @@ class EvaluationResult:
     timings: dict[str, float] = field(default_factory=dict)
     cpu_timings: dict[str, float] = field(default_factory=dict)
     chirality: Chirality | None = None
+    coverage: float = 1.0
+    """Fraction of the target's area the registered scan lies over
+    (`pmt_lab.evaluation.plausibility.coverage`)."""
 
     @property
     def diagonal_mm(self) -> float:
@@ -148,6 +152,7 @@ class EvaluationResult:
                 for sh in self.shells
             ],
             "files": dict(files or {}),
+            "coverage": self.coverage,
             "edge_metric": self.edge_metric,
             "stats": s.as_dict(),
             "registration": self.registration.as_dict(),
@@ -183,7 +188,17 @@ class _Target:
 
 def _prepare_target(target: MeshInput, backend: Backend) -> _Target:
     """Load and clean the target and build its closest-point index."""
-    mesh, report = prepare(target, "target")
+    if isinstance(target, trimesh.Trimesh):
+        mesh, report = prepare(target, "target")
+    else:
+        # a target file is held to what `design` accepts, as read (cleaning keeps the
+        # largest piece): one disk-like, manifold, consistently wound patch with a
+        # single free edge
+        from pmt_lab.design.targets import validate
+
+        raw = load_mesh(Path(target), role="target")
+        validate(raw.vertices, raw.faces, f"target {target}")
+        mesh, report = clean_mesh(raw, role="target", source=str(target))
     tv = np.asarray(mesh.vertices, dtype=np.float64).view(np.ndarray)
     tf = np.asarray(mesh.faces, dtype=np.int64).view(np.ndarray)
     return _Target(mesh, report, tv, tf, TriangleIndex(tv, tf, backend=backend))
@@ -267,6 +282,9 @@ def evaluate(
         tv, tf = prepared.vertices, prepared.faces
         sv = np.asarray(scan_mesh.vertices, dtype=np.float64)
         sf = np.asarray(scan_mesh.faces, dtype=np.int64)
+        if not allow_mismatch:
+            plausibility.check_points(sv, scan_report.source)
+            plausibility.check_area(sv, sf, tv, tf, scan_report.source)
         diagonal = target_report.diagonal_mm
         lap("import")
         logger.info(
@@ -293,6 +311,10 @@ def evaluate(
         deviation = found.distance
         signed = signed_deviation(moved, found, index)
         stats = deviation_stats(deviation, signed, diagonal)
+        covered = plausibility.coverage(moved, sf, tv, tf, diagonal)
+        if not allow_mismatch:
+            plausibility.check_coverage(covered, scan_report.source)
+            plausibility.check_curvature(moved, tv, scan_report.source)
         lap("deviation")
         if stats.mean_pct > 100.0 * tol.max_mean_deviation_fraction and not allow_mismatch:
             raise BadInputError(
@@ -344,4 +366,5 @@ def evaluate(
         timings=timings,
         cpu_timings=cpu_timings,
         chirality=mirror,
+        coverage=covered,
     )

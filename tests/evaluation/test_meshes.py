@@ -126,7 +126,7 @@ def test_scan_of_something_else_entirely() -> None:
     """A ball of the dome's size (a calibration sphere, say) is rejected unless allowed."""
     dome = synthetic.spherical_cap(spacing=1.5)
     ball = trimesh.creation.icosphere(subdivisions=3, radius=25.0)
-    with pytest.raises(BadInputError, match="does not match target"):
+    with pytest.raises(BadInputError, match="does not match target|its area is"):
         evaluate(ball, dome, backend="numpy")
     result = evaluate(ball, dome, backend="numpy", allow_mismatch=True)
     assert result.stats.mean_pct > 10.0
