@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from pmt_lab.config import load_settings
-from pmt_lab.db import open_database
+from pmt_lab.db import database, open_database
 from pmt_lab.db.repository import Actor, create_batch, create_samples, record_event
 
 ACTOR = Actor("bench", "bench")
@@ -56,6 +56,9 @@ def write_file(path: Path, rows: int, samples: int) -> None:
 def main() -> list[tuple[str, float, str]]:
     """Return (what, value, unit) rows."""
     n = int(os.environ.get("PMT_BENCH_IMPORT_ROWS", "600000"))
+    # the writer waits as long as it takes, so that the figure is the longest wait (the
+    # station's own busy timeout is 30 s)
+    database.SQLITE_BUSY_TIMEOUT_MS = 600_000
     with tempfile.TemporaryDirectory() as tmp:
         url = f"sqlite:///{Path(tmp) / 'bench.sqlite'}"
         db = open_database(load_settings(overrides={"database.url": url}).settings)
