@@ -767,6 +767,7 @@ def _read(data: bytes, validate_layers: bool) -> PhotonFile:
         warnings.append(f"{len(data) - end} bytes after the last layer's data")
     for warning in warnings:
         logger.warning("[printer] job file: %s", warning)
+    floats = header.floats
     settings = {
         "exposure_time": floats[2],
         "bottom_exposure_time": floats[4],
@@ -784,7 +785,6 @@ def _read(data: bytes, validate_layers: bool) -> PhotonFile:
         settings[f"layer {i} lift_speed"] = layer.lift_speed
     check_plausible(settings)
 
-    floats = header.floats
     return PhotonFile(
         version=version,
         machine_name=machine.name,
