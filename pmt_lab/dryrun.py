@@ -367,6 +367,19 @@ class DryRunResult:
         }
 
 
+def check_target(config: DryRunConfig) -> None:
+    """Refuse a target or perimeter that cannot be designed before anything is recorded
+    (a bad ``--target`` once left a batch, a sample and events behind)."""
+    if config.target == "calibration-pattern":
+        return
+    from pmt_lab.design.targets import BUILTIN_TARGETS, load_target
+
+    if config.perimeter not in ("none", "partial", "full"):
+        raise BadInputError(f"perimeter {config.perimeter!r}: use none, partial or full")
+    if config.target not in BUILTIN_TARGETS:
+        load_target(config.target)
+
+
 def _new_sample(db: Database, actor: Actor) -> tuple[int, str]:
     with db.write() as session:
         batch = find_batch(session, DRY_RUN_BATCH) or create_batch(
@@ -415,6 +428,8 @@ async def run_dry(
         else settings.database.data_dir / "dry-run" / f"usb-{uuid.uuid4().hex[:12]}"
     )
     settings = _seeded(settings, config.seed)
+    if resume_run is None:
+        await asyncio.to_thread(check_target, config)  # before any record: a bad --target
     sample_id = _new_sample(db, actor)[0] if resume_run is None else None
     bitmap, what = await asyncio.to_thread(exposure_bitmap, db, settings, actor, config, sample_id)
     if resume_run is None:

@@ -124,3 +124,20 @@ def test_bad_input_is_a_message_with_its_exit_code(
     assert result == code, err
     assert expected in err
     assert "Traceback" not in err and "hunter2" not in err
+
+
+def test_a_bad_dry_run_target_leaves_no_records(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """It left a batch, a sample and events behind before the target was read."""
+    from sqlalchemy import create_engine, inspect, text
+
+    url = f"sqlite:///{tmp_path / 'dry.sqlite'}"
+    assert main(["dry-run", "--target", str(tmp_path / "nosuch.stl"), "--db", url]) == 2
+    assert "nosuch.stl" in capsys.readouterr().err
+    engine = create_engine(url)
+    with engine.connect() as conn:
+        tables = set(inspect(conn).get_table_names())
+        for table in {"batch", "sample", "event"} & tables:
+            assert conn.execute(text(f"SELECT count(*) FROM {table}")).scalar_one() == 0
+    engine.dispose()
