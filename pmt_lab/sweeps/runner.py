@@ -240,7 +240,11 @@ def run_sweep(
                     keep(point, future.result())
                 else:
                     # the worker died or the task was cancelled: recorded, not cached
-                    exc = future.exception()
+                    exc = (
+                        future.exception()
+                        if future.status == "error"
+                        else RuntimeError(f"the task was {future.status}")
+                    )
                     record = {
                         "status": "failed",
                         "error": f"{type(exc).__name__}: {exc}".splitlines()[0][:500],
