@@ -47,6 +47,7 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "devices": ("devices", "check the configured instruments"),
     "sim": ("sim", "run a device simulator on a pty or socket"),
     "printer": ("printer", "printer jobs and calibration"),
+    "calibrate": ("calibrate_cmd", "calibrate the forward model from coupons"),
     "notify": ("notify_cmd", "notifications when the bench needs a person"),
 }
 

@@ -24,6 +24,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from pmt_lab.morph import MorphResult, Resolution, morph_bitmap
+from pmt_lab.morph.material import MaterialModel
 from pmt_lab.printers import PrinterProfile
 from pmt_lab.simulators.coupons import CouponModel
 from pmt_lab.simulators.scanner import scan_surface, write_stl
@@ -42,6 +43,69 @@ DRY_RUN_NOTE = (
     f"{DRY_RUN_SCAN_SPACING_MM} mm scan, coarser than the accuracy benchmark "
     "(docs/morph.md)"
 )
+
+
+#: The bench's film is not the model. Its true effective parameters are drawn per
+#: specimen around these centres, which are *not* the material model's defaults (the
+#: paper's, or neutral where the paper says nothing): the membrane keeps only part of
+#: its prestress after drying, and the exposure leaves the rods with a small rest
+#: curvature toward the side away from the LCD. The dry run never prints them; a
+#: coupon calibration (``pmt-lab calibrate model``) has to find them.
+BENCH_CENTRE = {"membrane_relaxation": 0.55, "rod_rest_curvature": 0.006}
+#: One-sigma scatter of those parameters between specimens (relative for the
+#: relaxation, absolute 1/mm for the curvature).
+BENCH_SCATTER = {"membrane_relaxation": 0.04, "rod_rest_curvature": 0.0008}
+
+
+def bench_material(
+    seed: int,
+    *,
+    rod_ratio: float | None = None,
+    membrane_ratio: float | None = None,
+    thickness: float | None = None,
+    batch: int = 0,
+) -> MaterialModel:
+    """The true material of one simulated specimen.
+
+    Parameters
+    ----------
+    seed
+        The specimen's seed (the same seed gives the same film).
+    rod_ratio, membrane_ratio, thickness
+        The specimen's own shrink ratios and parent thickness (from its coupon model);
+        default: the paper's.
+    batch
+        Seed of the batch: specimens of one batch share a batch offset of half the
+        specimen scatter, so a batch's coupons predict its designs better than the
+        paper does, but not perfectly.
+
+    Returns
+    -------
+    MaterialModel
+        With ``source`` ``"bench"``.
+    """
+    offset = np.random.default_rng([batch, 99]).standard_normal(2)
+    rng = np.random.default_rng([seed, 7])
+    draw = rng.standard_normal(2)
+    relax = BENCH_CENTRE["membrane_relaxation"] * (
+        1.0 + BENCH_SCATTER["membrane_relaxation"] * (0.5 * offset[0] + draw[0])
+    )
+    curvature = BENCH_CENTRE["rod_rest_curvature"] + BENCH_SCATTER["rod_rest_curvature"] * (
+        0.5 * offset[1] + draw[1]
+    )
+    values: dict[str, Any] = {
+        "membrane_relaxation": float(relax),
+        "rod_rest_curvature": float(curvature),
+        "source": "bench",
+    }
+    for key, value in (
+        ("rod_ratio", rod_ratio),
+        ("membrane_ratio", membrane_ratio),
+        ("thickness", thickness),
+    ):
+        if value is not None:
+            values[key] = float(value)
+    return MaterialModel(**values)
 
 
 def film_frame(panel: NDArray[np.uint8], profile: PrinterProfile) -> NDArray[np.bool_]:
@@ -75,6 +139,16 @@ class DriedFilm:
     profile: PrinterProfile
     resolution: Resolution = DRY_RUN_RESOLUTION
 
+    def material(self) -> MaterialModel:
+        """The specimen's true material (:func:`bench_material`), its shrink ratios and
+        thickness those of its coupon model."""
+        return bench_material(
+            self.coupon.seed,
+            rod_ratio=self.coupon.shrinkage("irr"),
+            membrane_ratio=self.coupon.shrinkage("non"),
+            thickness=self.coupon.thickness,
+        )
+
     def morph(
         self, panel: NDArray[np.uint8], progress: Callable[[str], None] | None = None
     ) -> MorphResult:
@@ -83,9 +157,7 @@ class DriedFilm:
         return morph_bitmap(
             film_frame(panel, self.profile),
             self.profile.pixel_pitch_x,
-            rod_ratio=self.coupon.shrinkage("irr"),
-            membrane_ratio=self.coupon.shrinkage("non"),
-            thickness_mm=self.coupon.thickness,
+            material=self.material(),
             resolution=self.resolution,
             seed=self.coupon.seed,
             progress=progress,
@@ -116,3 +188,60 @@ def scan_film(
     scan = scan_surface(vertices, faces, seed=seed, spacing_mm=DRY_RUN_SCAN_SPACING_MM)
     path.parent.mkdir(parents=True, exist_ok=True)
     return write_stl(scan, path), dict(scan.metadata)
+
+
+#: Ray spacing of a coupon's scan, mm (a few thousand points per coupon).
+COUPON_SCAN_SPACING_MM = 0.15
+
+
+def dried_coupons(
+    panel: NDArray[np.bool_],
+    profile: PrinterProfile,
+    material: MaterialModel,
+    names: tuple[str, ...] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, tuple[NDArray[np.float64], NDArray[np.int64]]]:
+    """The coupons of a coupon plate after drying, on the bench.
+
+    Parameters
+    ----------
+    panel : (resolution_y, resolution_x) bool
+        What the LCD showed, seen from above (:func:`film_frame`).
+    profile
+        The printer.
+    material
+        The specimen's true material (:func:`bench_material`).
+    names
+        Coupons to dry (default: all on the plate).
+    progress
+        Called with one line per coupon.
+
+    Returns
+    -------
+    dict
+        Coupon name -> (vertices (n, 3) mm, faces (m, 3)).
+    """
+    from pmt_lab.design.coupons import coupon_plate
+    from pmt_lab.morph.calibrate import CouponShape, single_thread
+
+    plate = coupon_plate(profile)
+    out = {}
+    with single_thread():
+        for c in plate.coupons:
+            if names is not None and c.name not in names:
+                continue
+            image, outline = c.crop(panel, profile)
+            shape = CouponShape.from_bitmap(c.name, image, profile.pixel_pitch_x, outline)
+            x = shape.solve(material, warm=False)
+            if progress:
+                progress(f"coupon {c.name}: dried ({len(shape.mesh.faces)} triangles)")
+            out[c.name] = (x, shape.mesh.faces)
+    return out
+
+
+def scan_coupon(
+    vertices: NDArray[np.float64], faces: NDArray[np.int64], *, seed: int
+) -> NDArray[np.float64]:
+    """Scan points (k, 3) mm of one dried coupon's upper side (the bench scanner)."""
+    scan = scan_surface(vertices, faces, seed=seed, spacing_mm=COUPON_SCAN_SPACING_MM)
+    return np.asarray(scan.vertices, dtype=np.float64)

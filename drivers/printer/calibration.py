@@ -88,6 +88,10 @@ def _text(image: NDArray[np.bool_], text: str, row: int, col: int, scale: int) -
         image[r0:r1, c0:c1] |= block
 
 
+#: Public name of the glyph writer (the coupon plate labels its coupons with it).
+draw_text = _text
+
+
 def calibration_pattern(profile: PrinterProfile, margin: float = 8.0) -> CalibrationPattern:
     """Rasterise the calibration pattern on ``profile``'s pixel grid.
 

@@ -31,6 +31,7 @@ from pmt_lab.commands.common import (
     database_exists,
     open_db_from_args,
 )
+from pmt_lab.commands.model_option import add_model_option, choose_material
 from pmt_lab.design.materials import PERIMETER_MODES
 from pmt_lab.design.printer import DEFAULT_PRINTER, PRINTERS
 from pmt_lab.design.targets import BUILTIN_TARGETS
@@ -185,6 +186,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         default="coarse",
         help="forward-model resolution for --optimize: coarse, fine or an edge length in mm",
     )
+    add_model_option(parser)
     add_db_option(parser)
     add_operator_option(parser)
     add_json_option(parser)
@@ -287,6 +289,17 @@ def _store(
         ) from exc
 
 
+def _sample_batch(db: Database | None, sample: tuple[int, str] | None) -> int | None:
+    """The batch id of the design's sample (None without a sample or database)."""
+    if db is None or sample is None:
+        return None
+    from pmt_lab.db.models import Sample
+
+    with db.read() as session:
+        row = session.get(Sample, sample[0])
+        return None if row is None else row.batch_id
+
+
 def _run(
     args: argparse.Namespace,
     db: Database | None,
@@ -351,6 +364,8 @@ def _run(
         f"shrink ratios rod {ratios.rod:.4f}, membrane {ratios.membrane:.4f}, swelling "
         f"{ratios.swelling:.3f} ({ratios.source}: {ratios.note})"
     )
+    material, material_note = choose_material(args, db, _sample_batch(db, sample))
+    progress(f"material model: {material_note}")
     params = DesignParameters(
         perimeter=args.perimeter,
         printer=args.printer,
@@ -365,6 +380,7 @@ def _run(
         twist_deg=args.twist,
         full_method=args.full_method,
         ratios=ratios,
+        material=material,
     )
     result = design_with_remedies(target, params, progress, source)
     optimized = None
@@ -431,6 +447,10 @@ def _run(
         "files": files,
         "seconds": seconds,
         "shrink_ratios": ratios.to_dict(),
+        "material_model": {
+            "source": material.source if material else "paper",
+            "note": material_note,
+        },
         "design_id": design_id,
         "sample": None if sample is None else sample[1],
         "stored": design_id is not None,

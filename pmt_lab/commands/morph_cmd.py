@@ -22,6 +22,7 @@ from pmt_lab.commands.common import (
     database_exists,
     open_db_from_args,
 )
+from pmt_lab.commands.model_option import add_model_option, choose_material
 
 
 def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
@@ -47,6 +48,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
         action="store_true",
         help="do not keep the prediction on the design's database record",
     )
+    add_model_option(parser)
     add_db_option(parser)
     add_operator_option(parser)
     add_json_option(parser)
@@ -115,7 +117,19 @@ def run(args: argparse.Namespace) -> int:
         resolution = args.resolution
     if isinstance(resolution, str) and resolution not in ("coarse", "fine"):
         raise BadInputError(f"--resolution: expected coarse, fine or mm, got {args.resolution!r}")
-    result = morph_design(design_dir, resolution=resolution, source=args.source, progress=progress)
+    material, material_note = choose_material(args)
+    progress(
+        f"material model: {material_note}"
+        if material is not None
+        else f"material model: the design's ({material_note})"
+    )
+    result = morph_design(
+        design_dir,
+        resolution=resolution,
+        source=args.source,
+        material=material,
+        progress=progress,
+    )
     stl = Path(args.out) if args.out else design_dir / "morph.stl"
     files: dict[str, Any] = {"stl": str(result.write_stl(stl))}
     evaluation = result.report.extra.pop("evaluation", None)

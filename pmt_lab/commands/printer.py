@@ -36,6 +36,20 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     add_json_option(cal)
     cal.set_defaults(handler=run_calibration)
+    plate = sub.add_parser(
+        "coupon-plate",
+        help="write the coupon plate job: the test patterns `pmt-lab calibrate model` fits",
+    )
+    plate.add_argument("--printer", metavar="PROFILE", help="printer profile (default: config)")
+    plate.add_argument("--out", metavar="DIR", required=True, help="folder for PNG, job and notes")
+    plate.add_argument(
+        "--exposure", type=float, default=85.0, metavar="S", help="exposure in s (default 85)"
+    )
+    plate.add_argument(
+        "--format", choices=["native", "sl1"], default="native", help="job file format"
+    )
+    add_json_option(plate)
+    plate.set_defaults(handler=run_coupon_plate)
 
 
 def run_calibration(args: argparse.Namespace) -> int:
@@ -91,4 +105,55 @@ def run_calibration(args: argparse.Namespace) -> int:
         f"measure: X ruler {pattern.ruler_x:.3f} mm, Y ruler {pattern.ruler_y:.3f} mm; the F "
         "must read normally from above"
     )
+    return 0
+
+
+def run_coupon_plate(args: argparse.Namespace) -> int:
+    """Write the coupon plate: PNG, job, instructions and the coupons' layout (JSON)."""
+    from pmt_lab.design.coupons import coupon_plate
+    from pmt_lab.drivers.printer.job import build_job, check_exposure
+    from pmt_lab.drivers.printer.profiles import get_profile
+
+    key = args.printer or load_from_args(args).settings.printer.profile
+    profile = get_profile(key)
+    check_exposure(profile, args.exposure)  # before anything is written
+    out = Path(args.out)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BadInputError(f"--out {out}: cannot create folder ({exc.strerror})") from None
+    plate = coupon_plate(profile)
+    stem = f"coupon-plate-{profile.key}"
+    fmt = "sl1" if args.format == "sl1" else None
+    job = build_job(profile, plate.design, args.exposure, stem, file_format=fmt)
+    png, job_path = out / f"{stem}.png", out / job.filename
+    notes, layout = out / f"{stem}.txt", out / f"{stem}.json"
+    dpi = (25.4 / profile.pixel_pitch_x, 25.4 / profile.pixel_pitch_y)
+    coupons = [c.to_dict() for c in plate.coupons]
+    try:
+        Image.fromarray(np.asarray(plate.design, dtype=bool)).save(png, dpi=dpi)
+        job_path.write_bytes(job.data)
+        notes.write_text(plate.instructions(profile), encoding="utf-8")
+        layout.write_text(
+            json.dumps({"printer": profile.key, "coupons": coupons}, indent=2), encoding="utf-8"
+        )
+    except OSError as exc:
+        raise WorkFailedError(f"cannot write into {out}: {exc.strerror}") from None
+    result = {
+        "printer": profile.key,
+        "coupons": coupons,
+        "exposure_s": args.exposure,
+        "job_sha256": job.sha256,
+        "files": {
+            "png": str(png),
+            "job": str(job_path),
+            "instructions": str(notes),
+            "layout": str(layout),
+        },
+    }
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    sys.stdout.write(plate.instructions(profile))
+    print(f"wrote {png}, {job_path}, {notes} and {layout}")
     return 0

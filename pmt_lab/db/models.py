@@ -284,3 +284,22 @@ class ImportRow(Base):
     time: Mapped[dt.datetime | None] = mapped_column()
     instrument: Mapped[str] = mapped_column(Text)
     created_at: Mapped[dt.datetime] = mapped_column()
+
+
+class ModelCalibration(_Recorded, Base):
+    """A forward-model calibration fitted to scanned coupons (``pmt-lab calibrate model``).
+
+    ``material`` is the whole :class:`pmt_lab.morph.material.MaterialModel` record the
+    fit produced; ``parameters`` the fitted ones with their standard deviations and
+    units; ``residuals`` the mean deviation per coupon; ``samples`` the labels of the
+    coupon samples. Designs and morphs of the batch use the newest row.
+    """
+
+    __tablename__ = "model_calibration"
+
+    id: Mapped[int] = mapped_column(primary_key=True)
+    batch_id: Mapped[int | None] = mapped_column(ForeignKey("batch.id"), index=True)
+    material: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    parameters: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    residuals: Mapped[dict[str, Any]] = mapped_column(default=dict)
+    samples: Mapped[dict[str, Any]] = mapped_column(default=dict)

@@ -24,6 +24,7 @@ def _engine(url: str):
 
 
 TABLES = {
+    "model_calibration",
     "batch",
     "sample",
     "design",
@@ -42,7 +43,7 @@ def test_upgrade_from_empty_matches_the_models(db_url: str) -> None:
     engine = _engine(db_url)
     assert current_revision(engine) is None
     upgrade(engine)
-    assert current_revision(engine) == head_revision() == "0004"
+    assert current_revision(engine) == head_revision() == "0005"
     assert set(inspect(engine).get_table_names()) == TABLES
     with engine.connect() as conn:
         context = MigrationContext.configure(conn, opts={"compare_type": compare_type})
@@ -83,7 +84,7 @@ def test_upgrade_between_revisions_keeps_data_and_downgrades(db_url: str) -> Non
     upgrade(engine, "base")
     assert set(inspect(engine).get_table_names()) <= {"alembic_version"}
     upgrade(engine)
-    assert current_revision(engine) == "0004"
+    assert current_revision(engine) == "0005"
     engine.dispose()
 
 
@@ -100,7 +101,7 @@ def test_open_database_backs_up_sqlite_before_migrating(tmp_path: Path) -> None:
         )
     engine.dispose()
     db = open_database(load_settings(overrides={"database.url": url}).settings)
-    assert current_revision(db.engine) == "0004"
+    assert current_revision(db.engine) == "0005"
     (backup,) = (tmp_path / "backups").glob("st-*-rev-0001.sqlite")
     with sqlite3.connect(backup) as raw:
         assert raw.execute("SELECT label FROM batch").fetchall() == [("B1",)]
