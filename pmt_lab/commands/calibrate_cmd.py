@@ -30,11 +30,12 @@ The coupon plate (`pmt-lab printer coupon-plate --out DIR`) is one printer job w
 labelled coupons: three 12 x 4 mm membrane strips with one straight rod of 8, 15 and 22
 pixels (strip-1..3: their curl measures the rods' rest curvature against the membrane's
 pull), a 16 mm disk with six radial rods (disk: an e-cone, the membrane's tension against
-the rods) and a hexagon with six joined spokes (star: a single star tuck). Expose it with
-the coupon protocol (`pmt-lab dry-run --target coupon-plate` on the simulated bench), cut
-the coupons out after the wash, dry, post-cure and scan each from above (the side away
-from the LCD toward the scanner); the scans are kept with the sample (give new ones with
---scan COUPON=FILE).
+the rods) and a hexagon with six joined spokes (star: a single star tuck). Take a film
+through the usual steps (swell, expose the plate's job, wash), cut the coupons out along
+the outlines the plate's notes list, dry, post-cure and scan each from above (the side
+away from the LCD toward the scanner); give each scan with --scan COUPON=FILE: it is
+kept with the sample once the fit has accepted it, and later calibrations of the sample
+read it from the database.
 
 Fitted: membrane_relaxation (the membrane's prestress kept after drying, i.e. its pull
 against the rods' stiffness) and rod_rest_curvature (1/mm, the through-thickness bias).

@@ -50,8 +50,7 @@ STAR_RADIUS_MM = 8.0
 RADIAL_ROD_MM = 0.35
 #: Free space around each coupon on the plate, mm.
 SPACING_MM = 4.0
-#: The technician's tolerance: a coupon's scan must span its outline within this
-#: fraction (after drying: the membrane shrinks to ~0.64, rods keep ~0.96).
+#: The coupons, in label order.
 COUPON_NAMES = ("strip-1", "strip-2", "strip-3", "disk", "star")
 
 
@@ -143,13 +142,14 @@ class CouponPlate:
         """Plain-text instructions for the technician."""
         lines = [
             f"Coupon plate for {profile.machine_name} ({profile.key}).",
-            "1. Run the coupon protocol (protocol pmt-coupons): measure, swell to constant "
-            "mass, sandwich, expose this job, wash — as for a design.",
+            "1. Take a film through the PMT protocol's steps as for a design: measure, swell "
+            "to constant mass, sandwich, expose this job, wash.",
             "2. After the wash cut each coupon along its outline (the exposed number sits "
             "outside it, to the right); dry and post-cure them side by side.",
-            "3. Scan each coupon on its own, rods facing the scanner as they faced away "
-            "from the LCD, and give each STL when asked for it by name.",
-            "4. pmt-lab calibrate model --sample ID fits the forward model to the scans.",
+            "3. Scan each coupon on its own from above, the side that faced away from the "
+            "LCD toward the scanner.",
+            "4. pmt-lab calibrate model --sample ID --scan strip-1=FILE ... fits the forward "
+            "model to the scans and keeps them with the sample.",
             "",
             "coupons (outline in mm on the LCD, origin at the lower-left corner):",
         ]

@@ -71,6 +71,10 @@ START_CURVATURES = (-0.004, 0.004, 0.008)
 #: A scan whose points lie further than this from the fitted surface on average is not
 #: this coupon (wrong file, wrong side up), mm.
 MISMATCH_MM = 1.0
+#: ... or when more than this fraction of its points lies more than ``OUTSIDE_MM``
+#: beyond the fitted coupon's edge (a matching scan: scanner noise at the rim only).
+MISMATCH_OUTSIDE = 0.05
+OUTSIDE_MM = 0.5
 
 
 @contextmanager
@@ -201,7 +205,26 @@ def _distances(
     d = points - closest
     r = np.einsum("ij,ij->i", d, normal)
     tangential = np.linalg.norm(d - r[:, None] * normal, axis=1)
-    return r, normal, tangential < 1e-6 + 1e-6 * np.abs(r)
+    inside = tangential < 1e-6 + 1e-6 * np.abs(r)
+    if inside.sum() < max(10, len(r) // 2):
+        # most points off the prediction's edge: not this coupon's scan, or far from
+        # its pose; count them all (the mismatch check then names the coupon)
+        inside[:] = True
+    return r, normal, inside
+
+
+def _beyond_outline(points: FloatArray, vertices: FloatArray, faces: NDArray[np.int64]) -> float:
+    """Fraction of points whose closest point on the mesh lies more than
+    :data:`OUTSIDE_MM` away along the surface (beyond its edge)."""
+    from pmt_lab.evaluation.closest import closest_points
+
+    closest, _, face = closest_points(points, vertices, faces)
+    tri = vertices[faces[face]]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    normal /= np.linalg.norm(normal, axis=1)[:, None]
+    d = points - closest
+    tangential = np.linalg.norm(d - np.einsum("ij,ij->i", d, normal)[:, None] * normal, axis=1)
+    return float(np.mean(tangential > OUTSIDE_MM))
 
 
 def _rodrigues(w: FloatArray) -> FloatArray:
@@ -216,7 +239,7 @@ def _rodrigues(w: FloatArray) -> FloatArray:
 def _initial_pose(scan: _Scan, vertices: FloatArray, faces: NDArray[np.int64]) -> None:
     """Centre the scan on the prediction and turn it about z (the view axis is kept:
     the scan's +z is the side away from the LCD) to the best of several in-plane
-    angles, each refined by point-to-plane Gauss–Newton."""
+    angles, each refined by point-to-point ICP in plan."""
     q = scan.fit
     qc = q.mean(axis=0)
     # the scan samples the surface evenly in plan: compare with the prediction's
@@ -237,13 +260,13 @@ def _initial_pose(scan: _Scan, vertices: FloatArray, faces: NDArray[np.int64]) -
         a = base + extra
         rot = np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0, 0, 1.0]])
         scan.rotation, scan.translation = rot, centre - rot @ qc
-        for _ in range(8):
-            _pose_step(scan, vertices, faces)
-        r, _ = signed_distance(scan.placed(q), vertices, faces)
-        rms = float(np.sqrt(np.mean(r**2)))
+        for _ in range(10):
+            rms = _pose_step(scan, vertices, faces)
         if rms < best[0]:
             best = (rms, scan.rotation.copy(), scan.translation.copy())
     scan.rotation, scan.translation = best[1], best[2]
+    for _ in range(40):  # point-to-point ICP converges linearly: polish the winner
+        _pose_step(scan, vertices, faces)
 
 
 #: Pose unknowns per coupon in the joint fit: the height of the scan. The scan's z is the
@@ -255,21 +278,30 @@ def _initial_pose(scan: _Scan, vertices: FloatArray, faces: NDArray[np.int64]) -
 POSE = 1
 
 
-def _pose_columns(placed: FloatArray, normal: FloatArray) -> FloatArray:
-    """d(residual)/d(small turn about z, translation t) of placed points, (n, 4)."""
-    return np.column_stack([np.cross(placed, normal)[:, 2], normal])
+def _pose_step(scan: _Scan, vertices: FloatArray, faces: NDArray[np.int64]) -> float:
+    """One point-to-point ICP step of the in-plane turn and the translation (2-D
+    Procrustes in plan, mean height): unlike a point-to-plane step it also pulls points
+    that lie beyond the prediction's edge back over it, so a flat coupon cannot slide
+    off its scan. Returns the rms point distance before the step, mm."""
+    from pmt_lab.evaluation.closest import closest_points
 
-
-def _pose_step(scan: _Scan, vertices: FloatArray, faces: NDArray[np.int64]) -> None:
-    """One point-to-plane Gauss–Newton step of the in-plane turn and the translation;
-    directions the surface does not constrain (sliding along a flat coupon) are cut by a
-    truncated SVD."""
     placed = scan.placed(scan.fit)
-    r, n = signed_distance(placed, vertices, faces)
-    j = _pose_columns(placed, n)
-    scale = np.maximum(np.linalg.norm(j, axis=0), 1e-12)
-    delta = np.linalg.lstsq(j / scale, -r, rcond=0.05)[0] / scale
-    _apply_pose(scan, delta)
+    closest, distance, _ = closest_points(placed, vertices, faces)
+    pc, cc = placed[:, :2].mean(axis=0), closest[:, :2].mean(axis=0)
+    h = (placed[:, :2] - pc).T @ (closest[:, :2] - cc)
+    u, _, vt = np.linalg.svd(h)
+    rot2 = vt.T @ u.T
+    if np.linalg.det(rot2) < 0:
+        vt[1] *= -1
+        rot2 = vt.T @ u.T
+    rot = np.eye(3)
+    rot[:2, :2] = rot2
+    shift = np.zeros(3)
+    shift[:2] = cc - rot2 @ pc
+    shift[2] = float(np.mean(closest[:, 2] - placed[:, 2]))
+    scan.rotation = rot @ scan.rotation
+    scan.translation = rot @ scan.translation + shift
+    return float(np.sqrt(np.mean(distance**2)))
 
 
 def _apply_pose(scan: _Scan, delta: FloatArray) -> None:
@@ -540,7 +572,7 @@ def _fit(
                 material, p, data, shapes = trial, p + step, poses, xs
                 for c, s, x in zip(coupons, data, shapes, strict=True):
                     c.remember(x)
-                    for _ in range(3):  # the in-plane pose follows the new shape
+                    for _ in range(10):  # the in-plane pose follows the new shape
                         _pose_step(s, x, c.mesh.faces)
                 current = min(new, cost(shapes, data))
                 lam = max(lam / 3.0, 1e-7)
@@ -561,11 +593,14 @@ def _fit(
         placed = s.placed(s.points)
         r, _ = signed_distance(placed, x, c.mesh.faces)
         mean = float(np.mean(np.abs(r)))
-        if mean > MISMATCH_MM:
+        beyond = _beyond_outline(placed, x, c.mesh.faces)
+        if mean > MISMATCH_MM or beyond > MISMATCH_OUTSIDE:
             raise BadInputError(
                 f"coupon {c.name}: its scan does not match the coupon (mean distance "
-                f"{mean:.2f} mm from the best fitted shape, more than {MISMATCH_MM:g} mm): "
-                "wrong file, another coupon's scan, or scanned upside down"
+                f"{mean:.2f} mm from the best fitted shape, {100 * beyond:.0f} % of its points "
+                f"more than {OUTSIDE_MM:g} mm beyond the coupon's edge; allowed "
+                f"{MISMATCH_MM:g} mm and {100 * MISMATCH_OUTSIDE:.0f} %): wrong file, another "
+                "coupon's scan, or scanned upside down"
             )
         residuals.append(
             CouponResidual(c.name, mean, float(np.sqrt(np.mean(r**2))), len(r), before)

@@ -143,8 +143,8 @@ def coupon_scans(db: Database, sample_ids: list[int]) -> tuple[list[CouponScanRe
         if not out:
             labels = ", ".join(s.label for s in samples if s is not None)
             raise BadInputError(
-                f"samples {labels} have no coupon scans: run the coupon protocol, or give "
-                "them with --scan COUPON=FILE"
+                f"samples {labels} have no coupon scans: give them with "
+                "--scan COUPON=FILE (one per coupon of the plate)"
             )
         return list(out.values()), batches.pop()
 
