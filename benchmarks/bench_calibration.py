@@ -24,8 +24,8 @@ from typing import Any
 import numpy as np
 
 from pmt_lab.design.coupons import coupon_plate
-from pmt_lab.drivers.printer.profiles import get_profile
 from pmt_lab.morph.calibrate import CouponShape, fit_material
+from pmt_lab.printers import get_profile
 from pmt_lab.simulators.film import bench_material, dried_coupons, scan_coupon
 
 Row = tuple[str, float, str]

@@ -119,9 +119,9 @@ def _points(coupon: str, data: bytes, name: str) -> Any:
 def run_model(args: argparse.Namespace) -> int:
     """Fit, store, plot, report."""
     from pmt_lab.design.coupons import COUPON_NAMES, coupon_plate
-    from pmt_lab.drivers.printer.profiles import get_profile
     from pmt_lab.morph.calibrate import CouponShape, fit_material
     from pmt_lab.morph.material import MaterialModel
+    from pmt_lab.printers import get_profile
     from pmt_lab.records import resolve_sample
     from pmt_lab.reports.model_calibration import (
         coupon_scans,

@@ -112,7 +112,7 @@ def run_coupon_plate(args: argparse.Namespace) -> int:
     """Write the coupon plate: PNG, job, instructions and the coupons' layout (JSON)."""
     from pmt_lab.design.coupons import coupon_plate
     from pmt_lab.drivers.printer.job import build_job, check_exposure
-    from pmt_lab.drivers.printer.profiles import get_profile
+    from pmt_lab.printers import get_profile
 
     key = args.printer or load_from_args(args).settings.printer.profile
     profile = get_profile(key)

@@ -37,8 +37,8 @@ from shapely.geometry import LineString, MultiPolygon, Point, Polygon, box
 from shapely.ops import unary_union
 
 from pmt_lab.drivers.printer.calibration import draw_text
-from pmt_lab.drivers.printer.profiles import PrinterProfile
 from pmt_lab.errors import BadInputError
+from pmt_lab.printers import PrinterProfile
 
 #: Straight strips: outline (length × width) and rod widths in pixels.
 STRIP_SIZE_MM = (12.0, 4.0)

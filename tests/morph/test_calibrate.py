@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 
 from pmt_lab.design.coupons import coupon_plate
-from pmt_lab.drivers.printer.profiles import get_profile
 from pmt_lab.errors import BadInputError
 from pmt_lab.morph.calibrate import CouponShape, fit_material
 from pmt_lab.morph.material import MaterialModel
+from pmt_lab.printers import get_profile
 from pmt_lab.simulators.film import bench_material, dried_coupons, scan_coupon
 
 #: The coupons of the twin test: the widest strip (curl: rest curvature) and the disk
