@@ -403,7 +403,8 @@ def _run(
     design_id = None
     if store and db is not None and actor is not None:
         prediction = None
-        if optimized is not None:
+        if optimized is not None and optimized.prediction.converged:
+            # like pmt-lab morph: a forward model that did not converge predicts nothing
             pred = optimized.prediction
             prediction = (
                 pred.mean_deviation_pct,

@@ -753,9 +753,30 @@ def optimize(
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp) / "result"
             write_all(out_design, folder)
-            check = morph_design(folder, resolution=opts.resolution, seed_sign=seed_sign)
             check_info = load_design(folder)
-        check_sides = StarSides(check_info, check.flat)
+            signs = [seed_sign] if opts.seed_sign is not None else [seed_sign, -seed_sign]
+            checks: list[tuple[float, MorphResult, StarSides]] = []
+            for sign in signs:
+                check = morph_design(folder, resolution=opts.resolution, seed_sign=sign)
+                check_sides = StarSides(check_info, check.flat)
+                checks.append((sign, check, check_sides))
+                same = check_sides.flips(np.asarray(check.vertices)) == loop_prediction.star_flips
+                if same and check.report.converged:
+                    break
+                say(
+                    f"the re-meshed design took another branch with seed {sign:+.0f}"
+                    + (": trying the other seed" if len(checks) < len(signs) else "")
+                )
+        # the check on the loop's branch when a seed reaches it (else the first)
+        seed_sign, check, check_sides = min(
+            checks,
+            key=lambda c: (
+                not c[1].report.converged,
+                c[2].flips(np.asarray(c[1].vertices)) != loop_prediction.star_flips,
+            ),
+        )
+        if not check.report.converged:
+            logger.warning("the re-meshed design's forward model did not converge")
         cm = check.model
         check_margin = None
         if cm is not None and check.report.converged:
@@ -769,6 +790,7 @@ def optimize(
         f"{prediction.max_deviation_pct:.2f} % (visible side), {prediction.star_flips} flips, "
         f"branch {prediction.branch}, stability margin {prediction.stability_margin or 0:.3g} "
         f"N/mm, {seconds:.0f} s"
+        + ("" if prediction.converged else " — the forward model did NOT converge: no prediction")
     )
     return OptimizeResult(
         design=out_design,
