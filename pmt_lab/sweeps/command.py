@@ -100,7 +100,7 @@ def run_command(
     spec, folder = read_spec(args.spec)
     name = spec.name or Path(args.spec).stem
     points = expand(spec, folder)
-    out = Path(args.out or spec.out or f"sweep-{name}")
+    out = Path(args.out or spec.out or f"sweep-{name}").resolve()
     store = file_store(settings)
     cache = PointCache(cache_dir(settings, args.cache), store)
     scheduler = args.scheduler or settings.sweep.scheduler
