@@ -45,9 +45,9 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     )
     parser.add_argument(
         "--dashboard",
-        default=":0",
+        default="127.0.0.1:0",
         metavar="ADDRESS",
-        help="local cluster: dashboard address (default :0, a free port; 'none': off)",
+        help="local cluster: dashboard address (default: a free loopback port; 'none': off)",
     )
     parser.add_argument("--out", metavar="DIR", help="output folder (default: the spec's out)")
     parser.add_argument(

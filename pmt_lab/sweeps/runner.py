@@ -176,7 +176,7 @@ def run_sweep(
     *,
     scheduler: str | None = None,
     workers: int | None = None,
-    dashboard: str | None = ":0",
+    dashboard: str | None = "127.0.0.1:0",
     serial: bool = False,
     retry_failed: bool = False,
     progress: Progress | None = None,
