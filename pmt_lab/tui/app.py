@@ -451,7 +451,7 @@ class PmtLabApp(App[None]):
         design_id = await asyncio.to_thread(self.sample_design, sample_id)
         if design_id is None and not calibration:
             self.notify(
-                "this sample has no design: attach one on the Samples screen (3), or choose "
+                "this sample has no design: attach one on the Designs screen (5), or choose "
                 "the calibration pattern",
                 severity="error",
             )

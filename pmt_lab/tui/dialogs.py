@@ -9,6 +9,7 @@ as a fault to retry or abort.
 
 from __future__ import annotations
 
+import asyncio
 import logging
 import math
 from collections.abc import Callable, Sequence
@@ -17,6 +18,7 @@ from typing import TypeVar
 
 from textual import on
 from textual.app import ComposeResult
+from textual.await_complete import AwaitComplete
 from textual.binding import Binding
 from textual.containers import Horizontal, Vertical
 from textual.screen import ModalScreen
@@ -55,6 +57,7 @@ class _Dialog(ModalScreen[T | None]):
         self.dialog_title = title
         self.text = text
         self.key = key
+        self._answered = False
 
     def compose_body(self) -> ComposeResult:
         """The dialog's fields (none by default)."""
@@ -76,6 +79,14 @@ class _Dialog(ModalScreen[T | None]):
     def show_error(self, message: str) -> None:
         """Say what is wrong with the answer and keep the dialog open."""
         self.query_one("#dialog-error", Label).update(message)
+
+    def dismiss(self, result: T | None = None) -> AwaitComplete:
+        """Answer once: a second Enter of a fast burst finds the dialog already closing
+        (dismissing twice popped the screen under it and crashed the app)."""
+        if self._answered:
+            return AwaitComplete(asyncio.sleep(0))
+        self._answered = True
+        return super().dismiss(result)
 
     @on(Button.Pressed, "#cancel")
     def action_decline(self) -> None:

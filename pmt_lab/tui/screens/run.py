@@ -230,7 +230,7 @@ class RunScreen(PmtScreen):
                 PickDialog(
                     "No design",
                     "This sample has no design, so there is nothing to expose. Attach a "
-                    "design on the Samples screen (3) first, or expose the printer's "
+                    "design on the Designs screen (5) first, or expose the printer's "
                     "calibration pattern (no evaluation against a target).",
                     [
                         (0, "cancel: attach a design first"),
@@ -239,7 +239,7 @@ class RunScreen(PmtScreen):
                 )
             )
             if answer != 1:
-                self.notify("no run started: attach a design on the Samples screen (3)")
+                self.notify("no run started: attach a design on the Designs screen (5)")
                 return
             calibration = True
         base = self.pmt.context.params
