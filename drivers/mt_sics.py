@@ -20,10 +20,11 @@ from __future__ import annotations
 import asyncio
 import logging
 import math
-from collections.abc import AsyncGenerator
+import time
+from collections.abc import AsyncGenerator, Callable
 
 from pmt_lab.drivers.balance import BalanceInfo, WeightReading
-from pmt_lab.drivers.errors import GARBLED, BalanceError
+from pmt_lab.drivers.errors import GARBLED, TIMEOUT, BalanceError
 from pmt_lab.drivers.line import LineDevice
 from pmt_lab.drivers.transport import CRLF, Transport
 
@@ -31,6 +32,11 @@ logger = logging.getLogger(__name__)
 
 MAX_LINES = 1000
 """Reply lines accepted for one command (``I0`` lists ~100); beyond, the line is garbage."""
+
+REPLY_DEADLINE_TIMEOUTS = 4.0
+"""A whole multi-line reply must arrive within this many read timeouts: a balance that keeps
+sending ``B`` lines just inside the read timeout cannot hold the driver (``open()``'s ``I0``)
+for :data:`MAX_LINES` timeouts. ~100 ``I0`` lines take ~1.6 s at 9600 baud."""
 
 UNITS_TO_GRAM = {"g": 1.0, "mg": 1e-3, "kg": 1e3}
 """Units a weight reply may carry, with their factor to g; others are refused."""
@@ -240,6 +246,8 @@ class MettlerToledoBalance(LineDevice):
         """Commands the balance listed in ``I0`` (``None`` before :meth:`open`)."""
         self.info: BalanceInfo | None = None
         self._interrupted = False
+        self.clock: Callable[[], float] = time.monotonic
+        """Monotonic clock in s for the whole-reply deadline (replaceable in tests)."""
 
     # ---------------------------------------------------------------- connection
 
@@ -283,6 +291,7 @@ class MettlerToledoBalance(LineDevice):
             with self.translated():
                 await self.channel.send(command)
             try:
+                deadline = self.clock() + REPLY_DEADLINE_TIMEOUTS * wait
                 replies = [await self._receive(wait)]
                 while replies[-1].status == "B":
                     if len(replies) >= MAX_LINES:
@@ -290,7 +299,17 @@ class MettlerToledoBalance(LineDevice):
                         raise BalanceError(
                             f"{command}: more than {MAX_LINES} reply lines", GARBLED, self.name
                         )
-                    replies.append(await self._receive(wait))
+                    remaining = deadline - self.clock()
+                    if remaining <= 0:
+                        self.channel.mark_stale()
+                        raise BalanceError(
+                            f"{command}: the balance kept sending 'more lines follow' (B) for "
+                            f"{REPLY_DEADLINE_TIMEOUTS * wait:g} s ({len(replies)} lines) "
+                            "without ending the reply; is it busy or stuck?",
+                            TIMEOUT,
+                            self.name,
+                        )
+                    replies.append(await self._receive(min(wait, remaining)))
             except asyncio.CancelledError:
                 # The balance will still answer; that reply must not be taken for the next
                 # command's (MT-SICS: cancel with C where available, else drop the input).
@@ -309,12 +328,15 @@ class MettlerToledoBalance(LineDevice):
         self._interrupted = False
         if self.commands is not None and "C" in self.commands:
             try:
-                await self.channel.send("C")
+                with self.translated():
+                    await self.channel.send("C")
                 for _ in range(16):  # the old reply, then C B … C A
                     reply = await self._receive(self.timeout)
                     if reply.ident == "C" and reply.status == "A":
                         break
             except BalanceError as exc:
+                if exc.is_disconnected:  # the balance is gone: the next command cannot go
+                    raise
                 logger.warning("[%s] cancel after interruption failed: %s", self.name, exc)
         self.channel.mark_stale()
 

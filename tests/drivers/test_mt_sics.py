@@ -337,3 +337,56 @@ async def test_endless_multiline_reply_is_cut_off() -> None:
     with pytest.raises(BalanceError) as info:
         await balance.supported_commands()
     assert info.value.code == "GARBLED"
+
+
+async def test_busy_multiline_reply_just_inside_the_timeout_is_bounded_by_a_deadline() -> None:
+    """A balance that keeps sending ``I0 B`` lines just inside the read timeout: ``open()``
+    gives up after a few read timeouts (virtual clock), not after MAX_LINES of them."""
+    transport = ScriptedTransport([(b"I0\r\n", b'I0 B 0 "S"\r\n' * 900)])
+    balance = MettlerToledoBalance(transport, timeout=1.0)
+    now = [0.0]
+    balance.clock = lambda: now[0]
+    original = transport.read_until
+    waits: list[float] = []
+
+    async def slow(terminator: bytes, timeout: float) -> bytes:  # noqa: ASYNC109
+        waits.append(timeout)
+        now[0] += 0.9 * timeout  # each line arrives just inside the read timeout
+        return await original(terminator, timeout)
+
+    transport.read_until = slow  # type: ignore[method-assign]
+    with pytest.raises(BalanceError) as info:
+        await balance.open()
+    assert info.value.is_timeout
+    assert "kept sending" in str(info.value)
+    assert now[0] <= 5.0  # a few read timeouts, not ~900
+    assert max(waits) <= 1.0  # no single read waits longer than the read timeout
+
+
+async def test_transport_error_while_cancelling_is_typed() -> None:
+    """The cable is pulled while the driver sends ``C`` after an interruption: the caller
+    gets a BalanceError (DISCONNECTED), never a raw transport error."""
+    transport = ScriptedTransport(
+        [
+            (b"I0\r\n", b'I0 B 0 "S"\r\nI0 B 0 "SI"\r\nI0 B 1 "C"\r\nI0 B 0 "I2"\r\n'
+             b'I0 B 0 "I3"\r\nI0 A 0 "I4"\r\n'),
+            *IDENTIFY[1:],
+            (b"SI\r\n", b""),  # no answer: a timeout, so the next command cancels first
+        ]
+    )  # fmt: skip
+    balance = MettlerToledoBalance(transport, timeout=0.2)
+    await balance.open()
+    with pytest.raises(BalanceError) as info:
+        await balance.weigh_immediately()
+    assert info.value.is_timeout
+    original = transport.write
+
+    async def pulled(data: bytes) -> None:
+        if data == b"C\r\n":
+            raise TransportDisconnectedError("cable pulled", transport.name)
+        await original(data)
+
+    transport.write = pulled  # type: ignore[method-assign]
+    with pytest.raises(BalanceError) as info:
+        await balance.weigh_immediately()
+    assert info.value.is_disconnected
