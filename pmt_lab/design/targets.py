@@ -325,6 +325,9 @@ def load_target(path: str | Path) -> Target:
     faces = np.asarray(mesh.faces, dtype=np.int64)
     if len(faces) == 0:
         raise BadInputError(f"{path}: the file holds no triangles")
+    # Before merging: NaN/inf coordinates would collapse vertices there and be reported as
+    # zero-area faces.
+    _check_finite(vertices, str(path))
     vertices, faces = merge_vertices(vertices, faces)
     validate(vertices, faces, str(path))
     return Target(path.name, vertices, faces)
@@ -355,6 +358,16 @@ def merge_vertices(vertices: ArrayLike, faces: ArrayLike) -> tuple[FloatArray, I
     return points[first][used], remap.reshape(merged.shape).astype(np.int64)
 
 
+def _check_finite(vertices: FloatArray, source: str) -> None:
+    """Raise :class:`BadInputError` naming the first vertex with a NaN or infinite coordinate."""
+    bad = np.flatnonzero(~np.isfinite(vertices).all(axis=1))
+    if len(bad):
+        raise BadInputError(
+            f"{source}: non-finite coordinates (NaN/inf) at vertex {int(bad[0])}"
+            f" ({len(bad)} of {len(vertices)} vertices); re-export the mesh"
+        )
+
+
 def validate(vertices: ArrayLike, faces: ArrayLike, source: str) -> None:
     """Check that a mesh is a usable target; raise :class:`BadInputError` if not.
 
@@ -376,8 +389,7 @@ def validate(vertices: ArrayLike, faces: ArrayLike, source: str) -> None:
     faces = np.asanyarray(faces, dtype=np.int64)
     if vertices.ndim != 2 or vertices.shape[1] != 3 or len(faces) == 0:
         raise BadInputError(f"{source}: not a triangle mesh")
-    if not np.all(np.isfinite(vertices)):
-        raise BadInputError(f"{source}: vertex coordinates are not all finite")
+    _check_finite(vertices, source)
     _, areas = face_normals(vertices, faces)
     tri = vertices[faces]
     lengths = np.linalg.norm(tri - np.roll(tri, 1, axis=1), axis=2)

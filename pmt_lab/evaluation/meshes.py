@@ -247,8 +247,9 @@ def clean_mesh(
     bad = ~np.isfinite(vertices).all(axis=1)
     if bad.any():
         raise BadInputError(
-            f"{role} {source}: {int(bad.sum())} of {len(vertices)} vertices have NaN or "
-            "infinite coordinates; re-export the mesh from the scanner software"
+            f"{role} {source}: non-finite coordinates (NaN/inf) at vertex "
+            f"{int(np.flatnonzero(bad)[0])} ({int(bad.sum())} of {len(vertices)} vertices); "
+            "re-export the mesh from the scanner software"
         )
     v, f = _merged(vertices, faces)
 

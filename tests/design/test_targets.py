@@ -91,6 +91,20 @@ def test_zero_area_face(tmp_path: Path) -> None:
     _expect(_write(tmp_path, vertices, faces, "flat.ply"), r"zero-area")
 
 
+@pytest.mark.parametrize("bad", [np.nan, np.inf])
+@pytest.mark.parametrize("suffix", ["stl", "ply", "obj"])
+def test_non_finite_coordinates_are_named_not_called_zero_area(
+    tmp_path: Path, suffix: str, bad: float
+) -> None:
+    vertices, faces = _disk()
+    vertices[5, 2] = bad
+    with np.errstate(invalid="ignore"):  # the STL writer's normals of an inf corner
+        path = _write(tmp_path, vertices, faces, f"nan.{suffix}")
+    with pytest.raises(BadInputError, match=r"non-finite coordinates \(NaN/inf\) at vertex") as info:
+        load_target(path)
+    assert "zero-area" not in str(info.value)
+
+
 def test_metres_instead_of_millimetres(tmp_path: Path) -> None:
     vertices, faces = _disk(scale=0.008)
     _expect(_write(tmp_path, vertices, faces, "metres.stl"), r"looks like metres")

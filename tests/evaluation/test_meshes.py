@@ -72,7 +72,9 @@ def test_nan_vertices() -> None:
     dome = synthetic.spherical_cap(spacing=2.0)
     v = np.array(dome.vertices)
     v[[3, 7], 1] = np.nan
-    with pytest.raises(BadInputError, match="2 of .* vertices have NaN or infinite"):
+    with pytest.raises(
+        BadInputError, match=r"non-finite coordinates \(NaN/inf\) at vertex 3 \(2 of "
+    ):
         clean_mesh(trimesh.Trimesh(v, dome.faces, process=False))
 
 
