@@ -100,7 +100,8 @@ def test_non_finite_coordinates_are_named_not_called_zero_area(
     vertices[5, 2] = bad
     with np.errstate(invalid="ignore"):  # the STL writer's normals of an inf corner
         path = _write(tmp_path, vertices, faces, f"nan.{suffix}")
-    with pytest.raises(BadInputError, match=r"non-finite coordinates \(NaN/inf\) at vertex") as info:
+    expected = r"non-finite coordinates \(NaN/inf\) at vertex \d+ \(\d+ of "
+    with pytest.raises(BadInputError, match=expected) as info:
         load_target(path)
     assert "zero-area" not in str(info.value)
 
