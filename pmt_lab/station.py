@@ -37,6 +37,7 @@ from pmt_lab.drivers.pm100 import ThorlabsPM100
 from pmt_lab.drivers.printer.delivery import deliver
 from pmt_lab.drivers.printer.job import build_job
 from pmt_lab.errors import BadInputError
+from pmt_lab.folders import make_dirs
 from pmt_lab.printers import PrinterProfile, get_profile
 from pmt_lab.protocols.pmt_devices import JobDelivery
 from pmt_lab.records import store_evaluation
@@ -294,7 +295,7 @@ async def simulated_station(
     async with contextlib.AsyncExitStack() as stack:
         if usb_folder is None:
             usb_folder = Path(stack.enter_context(tempfile.TemporaryDirectory(prefix="pmt-usb-")))
-        usb_folder.mkdir(parents=True, exist_ok=True)
+        make_dirs(usb_folder)
         bench = build_bench(settings, clock, usb_folder=usb_folder)
         await bench.open()
         stack.push_async_callback(bench.close)

@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from pmt_lab.folders import make_dirs
 from pmt_lab.morph import MorphResult, Resolution, morph_bitmap
 from pmt_lab.morph.material import MaterialModel
 from pmt_lab.printers import PrinterProfile
@@ -186,7 +187,7 @@ def scan_film(
         The file written and the scan's counts (rays, hits, grazing holes…).
     """
     scan = scan_surface(vertices, faces, seed=seed, spacing_mm=DRY_RUN_SCAN_SPACING_MM)
-    path.parent.mkdir(parents=True, exist_ok=True)
+    make_dirs(path.parent)
     return write_stl(scan, path), dict(scan.metadata)
 
 

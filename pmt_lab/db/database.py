@@ -21,6 +21,7 @@ from sqlalchemy.engine import URL, make_url
 from sqlalchemy.orm import Session, sessionmaker
 
 from pmt_lab.db.store import FileStore
+from pmt_lab.folders import make_dirs
 
 logger = logging.getLogger(__name__)
 
@@ -62,7 +63,7 @@ def create_db_engine(url: URL | str) -> Engine:
     url = make_url(url)
     if url.get_backend_name() == "sqlite":
         if url.database and url.database != ":memory:":
-            Path(url.database).expanduser().parent.mkdir(parents=True, exist_ok=True)
+            make_dirs(Path(url.database).expanduser().parent)
         engine = create_engine(url)
         _install_sqlite_hooks(engine)
         return engine

@@ -16,6 +16,7 @@ import tempfile
 from pathlib import Path
 
 from pmt_lab.errors import WorkFailedError
+from pmt_lab.folders import make_dirs
 
 _CHUNK = 1 << 20
 
@@ -69,7 +70,7 @@ class FileStore:
         target = self.path(digest)
         if target.is_file():
             return digest
-        target.parent.mkdir(parents=True, exist_ok=True)
+        make_dirs(target.parent)
         fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=".incoming-")
         try:
             with os.fdopen(fd, "wb") as handle:
@@ -92,7 +93,7 @@ class FileStore:
         target = self.path(digest)
         if target.is_file():
             return digest
-        target.parent.mkdir(parents=True, exist_ok=True)
+        make_dirs(target.parent)
         fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=".incoming-")
         try:
             with os.fdopen(fd, "wb") as handle, Path(source).open("rb") as src:
