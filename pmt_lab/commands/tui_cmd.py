@@ -158,9 +158,12 @@ def build_context(
 
     if simulated:
         clock = continued_clock(db, name, speed)
+        # the simulated USB stick is one folder under the data folder: a run paused before
+        # the post-cure finds its job on it after a restart (a temporary one was new each time)
+        usb = settings.database.data_dir / "simulated-usb"
 
         def open_sim() -> contextlib.AbstractAsyncContextManager[Station]:
-            return simulated_station(settings, clock)
+            return simulated_station(settings, clock, usb_folder=usb)
 
         seed = settings.balance.sim_seed
         return StationContext(

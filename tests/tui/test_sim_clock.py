@@ -50,3 +50,18 @@ def test_the_clock_goes_on_from_the_newest_checkpoint(settings: Settings, db: Da
     assert wall <= clock.now() < wall + dt.timedelta(seconds=60)
     clock.set_speed(600.0)  # the speed switch keeps it continuous
     assert clock.monotonic() >= 233_000.0 and clock.now() >= wall
+
+
+async def test_the_usb_stick_is_the_same_folder_after_a_restart(
+    settings: Settings, db: Database
+) -> None:
+    """A paused run's job file is still on the stick when the app starts again (the
+    simulated printer reads it at the post-cure)."""
+    folders = []
+    for _ in range(2):  # two app starts on the same data folder
+        context = build_context(settings, db, "tester", simulated=True, speed=60.0)
+        async with context.open_station() as station:
+            folders.append(station.printer.usb_folder)
+    assert folders[0] == folders[1]
+    assert folders[0].is_relative_to(settings.database.data_dir)
+    assert folders[0].is_dir()
