@@ -928,6 +928,7 @@ class ProtocolRun:
         if choice == "scrap":
             raise RunScrapped(f"{step.name} interrupted; sample scrapped by the operator")
         reason = await ctx.enter_text(f"repeat/{step.name}", f"Why repeat {step.name}?")
+        state.earlier.append(state.data)
         state.data = {}
         state.status = "pending"
         state.started_at = None

@@ -13,7 +13,7 @@ from __future__ import annotations
 import asyncio
 import logging
 from pathlib import Path
-from typing import Literal, Self
+from typing import Any, Literal, Self
 
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
@@ -511,6 +511,7 @@ class PostCureStep(Step):
             since = max(0.0, lit["off_at"] - lit["since"])
             value = lit["value"] or guard.last or 0.0
             total = float(ctx.data.get("dose_mj", 0.0)) + value * since
+            ctx.data["dose_j"] = total / 1000.0  # kept with this attempt should it be repeated
             return (
                 {"cured_s": float(ctx.data.get("cured_s", 0.0)), "dose_j": total / 1000.0},
                 MeasurementRecord(6, "dose", total / 1000.0, "J/cm²", None, "radiometer"),
@@ -547,11 +548,34 @@ class PostCureStep(Step):
         finally:
             await devices.lamp.switch_off()
         await ctx.event("lamp.off", verified=True)
+        # A repeated post-cure: the film took every attempt's light, not only this one's.
+        attempts_j = [*_earlier_doses_j(ctx.state.earlier), dose / 1000.0]
+        note = ""
+        if len(attempts_j) > 1:
+            note = (
+                f"attempt {len(attempts_j)}; {sum(attempts_j):.3f} J/cm² over "
+                f"{len(attempts_j)} attempts"
+            )
         await ctx.record(
-            MeasurementRecord(6, "dose", dose / 1000.0, "J/cm²", None, "radiometer"),
+            MeasurementRecord(6, "dose", dose / 1000.0, "J/cm²", None, "radiometer", note=note),
             kind="dose",
             dose_j=dose / 1000.0,
+            attempt_doses_j=attempts_j,
+            total_dose_j=sum(attempts_j),
         )
+        if len(attempts_j) > 1:
+            await ctx.event(
+                "postcure.total", attempt_doses_j=attempts_j, total_dose_j=sum(attempts_j)
+            )
+
+
+def _earlier_doses_j(earlier: list[dict[str, Any]]) -> list[float]:
+    """The dose (J/cm²) of each abandoned post-cure attempt, from its step data: the
+    interrupted dose when it was recorded, else the dose up to the last reading."""
+    return [
+        float(d["dose_j"]) if "dose_j" in d else float(d.get("dose_mj", 0.0)) / 1000.0
+        for d in earlier
+    ]
 
 
 def _is_file(path: str) -> bool:

@@ -48,6 +48,9 @@ class StepState(BaseModel):
     """Protocol time (s) when the current attempt started."""
     finished_at: float | None = None
     """Protocol time (s) when the step finished."""
+    earlier: list[dict[str, Any]] = Field(default_factory=list)
+    """The data of this step's earlier attempts, oldest first: a repeated step starts with
+    empty :attr:`data`, and what the abandoned attempts did (a UV dose…) stays here."""
 
 
 class RunState(BaseModel):

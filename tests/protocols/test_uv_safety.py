@@ -210,7 +210,7 @@ async def test_pause_mid_postcure_switches_the_lamp_off_at_once(db: Database) ->
     assert cut.payload["cured_s"] == 100.0 and cut.payload["dose_j"] == pytest.approx(2.0)
     assert _doses(db, run.run_id) == [
         (2.0, "interrupted (paused by the operator)"),
-        (6.0, ""),
+        (6.0, "attempt 2; 8.000 J/cm² over 2 attempts"),  # the film took both
     ]
     keys = operator.keys()
     assert keys.count("postcure/place") == 2
@@ -330,3 +330,46 @@ async def test_fault_mid_postcure_records_the_dose_and_the_lamp_is_off(db: Datab
     with db.read() as session:
         row = session.get(Run, run.run_id)
         assert row is not None and row.status == "completed"
+
+
+async def test_a_repeated_postcure_reports_every_attempts_dose_and_the_total(
+    db: Database,
+) -> None:
+    """Attempt 1 is cut short by a fault at 50 s and repeated: the final record names both
+    attempts' doses and their sum, not only the last attempt's."""
+    bench = Bench()
+    radiometer = bench.station.radiometer
+    read = radiometer.irradiance
+    calls = {"n": 0}
+
+    async def failing() -> float:
+        calls["n"] += 1
+        if calls["n"] == 6:
+            raise OSError("radiometer cable pulled")
+        return await read()
+
+    radiometer.irradiance = failing  # type: ignore[method-assign]
+    run = _new(bench, db, bench.operator(**{"fault/postcure": "retry"}))
+    bench.listen(run, lambda r, e: None)
+    assert await run.execute() == "completed"
+    events = _step_events(db, run.run_id, "postcure")
+    (cut,) = [e for e in events if e.kind == "uv.interrupted"]
+    first_j = float(cut.payload["dose_j"])
+    doses = [e for e in events if e.kind == "dose"]
+    last_j = float(doses[-1].payload["value"])
+    assert first_j > 0 and last_j > first_j  # the repeat cured the full time
+    (total,) = [e for e in events if e.kind == "postcure.total"]
+    assert total.payload["attempt_doses_j"] == pytest.approx([first_j, last_j])
+    assert total.payload["total_dose_j"] == pytest.approx(first_j + last_j)
+    with db.read() as session:
+        row = session.get(Run, run.run_id)
+        assert row is not None
+        data = row.state["steps"]["postcure"]["data"]
+        assert data["attempt_doses_j"] == pytest.approx([first_j, last_j])
+        assert data["total_dose_j"] == pytest.approx(first_j + last_j)
+        final = session.scalars(
+            select(Measurement)
+            .where(Measurement.run_id == run.run_id, Measurement.quantity == "dose")
+            .order_by(Measurement.id)
+        ).all()[-1]
+        assert "over 2 attempts" in final.note
