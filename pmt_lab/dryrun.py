@@ -45,6 +45,7 @@ from pmt_lab.db.repository import (
 from pmt_lab.drivers.printer.calibration import calibration_pattern
 from pmt_lab.errors import BadInputError
 from pmt_lab.film_cache import FilmCache
+from pmt_lab.folders import run_scan_folder
 from pmt_lab.notify import database_recorder, notifier_from_settings, sample_label, watch_run
 from pmt_lab.printers import get_profile
 from pmt_lab.protocols.engine import EngineEvent, ProtocolRun
@@ -479,7 +480,7 @@ async def run_dry(
         technician = ScriptedTechnician(station, config.seed)
         if scans:
             station.evaluator = StationEvaluator(db, run_sample, config.target, actor)
-            technician.scan_folder = settings.database.data_dir / "dry-run" / f"run-{run.run_id}"
+            technician.scan_folder = run_scan_folder(settings.database.data_dir, db.url, run.run_id)
             technician.on_morphed = _film_recorder(db, actor, run.run_id, run_sample)
             technician.film_cache = FilmCache(db, actor, run.run_id, run_sample)
             technician.notes = notes

@@ -66,3 +66,10 @@ def test_simulated_scan_folder_under_umask_000(tmp_path: Path, open_umask: None)
     assert written.is_file()
     for path in (tmp_path / "data", tmp_path / "data" / "dry-run", folder.parent, folder):
         assert _mode(path) == 0o750, path
+
+
+def test_scan_folders_of_two_databases_differ(tmp_path: Path) -> None:
+    a = run_scan_folder(tmp_path, "sqlite:////lab/a.sqlite", 1)
+    b = run_scan_folder(tmp_path, "postgresql://lab:***@host/pmt", 1)
+    assert a != b and a.name == b.name == "run-1"
+    assert a == run_scan_folder(tmp_path, "sqlite:////lab/a.sqlite", 1)  # stable

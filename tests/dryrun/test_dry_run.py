@@ -19,6 +19,7 @@ from pmt_lab.config import load_settings
 from pmt_lab.db import open_database
 from pmt_lab.db.models import Event, Measurement, Run, Scan
 from pmt_lab.dryrun import stored_film
+from pmt_lab.folders import run_scan_folder
 
 PMT_LAB = [sys.executable, "-P", "-m", "pmt_lab"]
 STEPS = [
@@ -93,6 +94,12 @@ def test_dry_run_json_contract_and_records(
         assert kinds.index("dryrun.film_morphed") < kinds.index("lamp.on")
         assert kinds.index("lamp.off") < kinds.index("scan.named") < kinds.index("scan.evaluated")
         scan = session.scalars(select(Scan).where(Scan.sample_id == out["sample_id"])).one()
+        named = session.scalars(select(Event).where(Event.kind == "scan.named")).one()
+        # scans are filed by database: run 1 of another database gets another folder
+        folder = Path(named.payload["file"]).parent
+        data_dir = load_settings(overrides={"database.url": url}).settings.database.data_dir
+        assert folder == run_scan_folder(data_dir, db.url, out["run_id"])
+        assert folder != run_scan_folder(data_dir, db.url + "-other", out["run_id"])
         assert db.store.read_bytes(scan.file_sha256)[:80].startswith(b"pmt-lab simulated")
         film = session.scalars(select(Event).where(Event.kind == "dryrun.film_morphed")).one()
         assert db.store.read_bytes(film.payload["stl"])
