@@ -122,6 +122,8 @@ PLAUSIBLE_RATIOS: dict[str, tuple[str, dict[str, tuple[float, float]], str]] = {
 #: Longest the LCD may be confirmed dark after the planned exposure without a reason, s:
 #: the printer exposes the job's stored time, the rest is the technician's confirmation.
 EXPOSURE_CONFIRM_SLACK = 10.0
+DRYING_CONFIRM_SLACK = 2 * 3600.0
+"""s a timed drying's end may be confirmed after its countdown before the run asks why."""
 
 #: Plausible ranges of hand measurements (mm).
 LENGTH_RANGE = (5.0, 100.0)
@@ -419,6 +421,7 @@ class DryingStep(Step):
         if p.drying_mode == "timed":
             await ctx.wait(p.drying, label="drying", key="waited_s", tick=60.0)
             await ctx.confirm("drying/end", "Drying time is over: check that the film is dry")
+            await _late_drying(ctx, p)
             return
         criterion = MassConstancy(p.mass_epsilon, p.mass_consecutive, 0.0, p.drying)
         while True:
@@ -452,6 +455,25 @@ class DryingStep(Step):
                 )
                 if choice == "accept as dry":
                     return
+
+
+async def _late_drying(ctx: StepContext, p: PMTParameters) -> None:
+    """A dry film confirmed long after its countdown dried longer than planned: ask what
+    happened and keep both times with the reason (``drying.flagged``), as for a late
+    exposure."""
+    started = ctx.data.get("started_at")
+    if started is None:
+        return  # a checkpoint from before the start time was kept
+    measured = ctx.clock.monotonic() - float(started)
+    if measured <= p.drying + DRYING_CONFIRM_SLACK:
+        return
+    reason = await ctx.enter_text(
+        "drying/late",
+        f"The film was confirmed dry {measured / 3600:.1f} h after drying started, "
+        f"{p.drying / 3600:g} h planned (allowed up to "
+        f"{(p.drying + DRYING_CONFIRM_SLACK) / 3600:g} h). What happened? (both times are kept)",
+    )
+    await ctx.event("drying.flagged", planned=p.drying, measured=round(measured, 3), reason=reason)
 
 
 class IrradianceInTolerance:

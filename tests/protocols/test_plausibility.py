@@ -126,3 +126,29 @@ async def test_an_exposure_confirmed_late_needs_a_word(db: Database) -> None:
         ).one()
     assert flagged.payload["measured"] == 1375.0 and flagged.payload["planned"] == 85.0
     assert exposure.note == "override: went to fetch acetone; printer had finished"
+
+
+async def test_a_drying_confirmed_hours_late_needs_a_word(db: Database) -> None:
+    clock_box: dict[str, Any] = {}
+
+    async def late(request: Any) -> None:
+        await clock_box["clock"].sleep(7.8 * 3600)  # the technician came back the next day
+
+    operator = ScriptedOperator(
+        measure_default=_good,
+        answers={
+            "drying/end": late,
+            "drying/late": "weekend; film left on the rack",
+            "scan/file": "f.stl",
+        },
+    )
+    run = _run(db, operator)
+    clock_box["clock"] = run.clock
+    assert await run.execute() == "completed"
+    (question,) = [r for r in operator.asked if r.key == "drying/late"]
+    assert "31.8 h" in question.text and "24 h planned" in question.text
+    with db.read() as session:
+        flagged = session.scalars(select(Event).where(Event.kind == "drying.flagged")).one()
+    assert flagged.payload["planned"] == 24 * 3600.0
+    assert 31.7 * 3600 < flagged.payload["measured"] < 31.9 * 3600
+    assert flagged.payload["reason"] == "weekend; film left on the rack"
