@@ -65,3 +65,17 @@ async def test_time_left_busy_indicator_and_result(
         assert "mean deviation 4.52 %, max 14.41 %" in result and "Samples (3)" in result
         assert shown(app, "#protocol-left") == ""
         await app.close_station()
+
+
+async def test_the_run_screen_names_the_prompt_in_words(app: PmtLabApp, bench: Any) -> None:
+    seed_run(bench.context.db, "wash")
+    async with app.run_test(size=(120, 40)) as pilot:
+        await wait_for(pilot, lambda: isinstance(app.screen, PickDialog), "the resume offer")
+        await pilot.press("enter")
+        await wait_for(pilot, lambda: getattr(dialog(app), "key", "") == "wash/start", "wash")
+        d = dialog(app)
+        await wait_for(pilot, lambda: "waiting for" in shown(app, "#step-prompt"), "the prompt")
+        text = shown(app, "#step-prompt")
+        assert "wash/start" not in text  # the request's key is not for the technician
+        assert d.text.split("\n")[0][:30] in " ".join(text.split())
+        await app.close_station()

@@ -142,7 +142,9 @@ class RunScreen(PmtScreen):
         if model.message:
             prompt = model.message
         elif model.prompt and model.status not in FINISHED:
-            prompt = f"waiting for the technician: {model.prompt}"
+            # the request's own words (as its dialog shows them), not its key
+            words = model.prompt_text.strip().split("\n")[0] or model.prompt
+            prompt = f"waiting for the technician: {words}"
         self._set("#step-prompt", prompt)
         countdown = self.query_one(Countdown)
         if model.progress is not None and model.progress.step == model.current:
