@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from pmt_lab.cli import main
+from pmt_lab.db.migrate import head_revision
 
 
 @pytest.fixture
@@ -44,7 +45,7 @@ def test_register_list_and_show(url: str, capsys: pytest.CaptureFixture[str]) ->
         (["samples", "create", "--batch", "nope", "X"], "no batch 'nope'"),
         (["samples", "create", "--batch", "B", "a,b"], "without commas"),
         (["samples", "create", "--batch", "B", "X", "X"], "given twice: X"),
-        (["samples", "create", "--batch", "B", "--count", "0"], "within 1–500"),
+        (["samples", "create", "--batch", "B", "--count", "0"], "--count: 0 is outside [1, 500]"),
         (["samples", "create", "--batch", "B"], "no sample labels"),
         (["batches", "create", "B"], "batch 'B' already exists"),
     ],
@@ -52,7 +53,11 @@ def test_register_list_and_show(url: str, capsys: pytest.CaptureFixture[str]) ->
 def test_bad_requests_exit_2_and_say_why(url: str, capsys, argv: list[str], message: str) -> None:
     assert main(["batches", "create", "B", "--db", url]) == 0
     capsys.readouterr()
-    assert main([*argv, "--db", url]) == 2
+    try:
+        code = main([*argv, "--db", url])
+    except SystemExit as exc:  # argparse refuses an option's value before any handler runs
+        code = int(exc.code or 0)
+    assert code == 2
     assert message in capsys.readouterr().err
 
 
@@ -72,7 +77,7 @@ def test_status_and_db_commands(url: str, capsys) -> None:
     assert main(["db", "status", "--db", url, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["revision"] is None
     assert main(["db", "upgrade", "--db", url]) == 0
-    assert "(empty) -> 0004" in capsys.readouterr().out
+    assert f"(empty) -> {head_revision()}" in capsys.readouterr().out
     assert main(["db", "status", "--db", url, "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["up_to_date"] is True
 

@@ -65,7 +65,11 @@ def test_bad_input_exits_2(
     monkeypatch: pytest.MonkeyPatch,
 ) -> None:
     monkeypatch.chdir(tmp_path)
-    assert main(argv) == 2
+    try:
+        code = main(argv)
+    except SystemExit as exc:  # argparse refuses an option's value before any handler runs
+        code = int(exc.code or 0)
+    assert code == 2
     assert "pmt-lab:" in capsys.readouterr().err
 
 

@@ -36,7 +36,7 @@ def register(subparsers: argparse._SubParsersAction[argparse.ArgumentParser]) ->
     create.add_argument("labels", nargs="*", metavar="LABEL", help="sample labels")
     create.add_argument("--batch", required=True, help="the batch they are cut from")
     create.add_argument(
-        "--count", type=whole(1, 10_000), help="create COUNT samples named BATCH-01, -02, …"
+        "--count", type=whole(1, 500), help="create COUNT samples named BATCH-01, -02, …"
     )
     create.add_argument("--notes", default="")
     add_operator_option(create)
@@ -138,8 +138,6 @@ def run_create(args: argparse.Namespace) -> int:
     if args.count is not None:
         if labels:
             raise BadInputError("give either sample labels or --count, not both")
-        if not 1 <= args.count <= 500:
-            raise BadInputError(f"--count {args.count} must be within 1–500")
         width = max(2, len(str(args.count)))
         labels = [f"{args.batch}-{i:0{width}d}" for i in range(1, args.count + 1)]
     if not labels:
